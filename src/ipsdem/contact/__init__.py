@@ -1,0 +1,19 @@
+"""Scalar contact-law kernels, compiled with numba and shared by every loop.
+
+Each kernel is a small pure function of scalars; the pair and wall loops in
+:mod:`ipsdem.forces` evaluate them in the fixed order normal force ->
+tangential spring and slider -> pressure-solution rate.
+"""
+
+from ipsdem.contact.area import lens_radius_sq, plane_radius_sq
+from ipsdem.contact.normal import linear_normal_force
+from ipsdem.contact.pressure_solution import pressure_solution_rate
+from ipsdem.contact.tangential import tangential_spring
+
+__all__ = [
+    "lens_radius_sq",
+    "plane_radius_sq",
+    "linear_normal_force",
+    "pressure_solution_rate",
+    "tangential_spring",
+]

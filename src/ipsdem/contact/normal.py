@@ -1,0 +1,17 @@
+"""Normal contact force."""
+
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def linear_normal_force(kn: float, overlap: float, dissolved: float) -> float:
+    """Linear spring on the elastic overlap, no tension.
+
+    ``Fn = kn * (dx - delta)`` clipped at zero (paper section 3.1, physics.md
+    section 1): ``overlap`` is the total overlap ``dx``, ``dissolved`` the
+    dissolved (non-elastic) overlap ``delta`` of the contact.
+    """
+    elastic = overlap - dissolved
+    if elastic > 0.0:
+        return kn * elastic
+    return 0.0

@@ -1,0 +1,1 @@
+"""Files that leave the program: HDF5 results, and sample files."""

@@ -1,0 +1,149 @@
+"""Results of a run in one HDF5 file, and a reader for them.
+
+Layout::
+
+    /                       attrs: config (validated config, TOML), ipsdem_version,
+                                   phase_names (one per [[phase]]), status
+    /timeseries/<name>      1-D datasets, one value per sample (see TIMESERIES)
+    /snapshots/<n>          attrs: time, porosity, step, phase
+        position, radius, velocity             (particles)
+        i, j, normal_force, tangential_force,  (sphere-sphere contacts)
+        overlap, dissolved_overlap, contact_area
+
+The file is flushed after every sample, so a crash loses at most the
+samples not yet taken.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ipsdem import __version__
+
+TIMESERIES = (
+    "time",  # model time [s]
+    "step",  # time step count
+    "porosity",  # [-]
+    "axial_strain",  # (H0 - H) / H0 [-]
+    "axial_strain_rate",  # d(axial_strain)/dt over the last sample interval [1/s]
+    "wall_stress",  # axial stress on the top plane [Pa]
+    "coordination",  # 2 Nc / N [-]
+    "kinetic_energy",  # [J]
+    "phase",  # index into the phase_names attribute
+)
+
+SNAPSHOT_PARTICLES = ("position", "radius", "velocity")
+SNAPSHOT_CONTACTS = ("i", "j", "normal_force", "tangential_force", "overlap",
+                     "dissolved_overlap", "contact_area")
+
+
+class ResultsError(RuntimeError):
+    """A results file that cannot be written or read."""
+
+
+class ResultsWriter:
+    """Appends samples and snapshots to a results file as a run goes."""
+
+    def __init__(self, path: str | Path, config_toml: str, phase_names: list[str],
+                 columns: tuple[str, ...] = TIMESERIES):
+        self.path = Path(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.h5 = h5py.File(self.path, "w")
+        except OSError as err:
+            raise ResultsError(f"cannot write results to {self.path}: {err}") from None
+        self.h5.attrs["config"] = config_toml
+        self.h5.attrs["ipsdem_version"] = __version__
+        self.h5.attrs["phase_names"] = np.array(phase_names, dtype=h5py.string_dtype())
+        self.h5.attrs["status"] = "running"
+        self.columns = columns
+        ts = self.h5.create_group("timeseries")
+        for name in columns:
+            dtype = np.int64 if name in ("step", "phase") else np.float64
+            ts.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(1024,))
+        self.h5.create_group("snapshots")
+        self.nsnap = 0
+
+    def append(self, record: dict) -> None:
+        ts = self.h5["timeseries"]
+        for name in self.columns:
+            ds = ts[name]
+            n = ds.shape[0]
+            ds.resize((n + 1,))
+            ds[n] = record[name]
+        self.h5.flush()
+
+    def snapshot(self, particles: dict, contacts: dict, attrs: dict) -> None:
+        g = self.h5["snapshots"].create_group(str(self.nsnap))
+        for name in SNAPSHOT_PARTICLES:
+            g.create_dataset(name, data=particles[name], compression="gzip", compression_opts=4)
+        for name in SNAPSHOT_CONTACTS:
+            g.create_dataset(name, data=contacts[name], compression="gzip", compression_opts=4)
+        for key, value in attrs.items():
+            g.attrs[key] = value
+        self.nsnap += 1
+        self.h5.flush()
+
+    def close(self, status: str = "complete") -> None:
+        if self.h5.id.valid:
+            self.h5.attrs["status"] = status
+            self.h5.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self.close("complete" if exc_type is None else "failed")
+
+
+@dataclass
+class Results:
+    """A results file read into memory."""
+
+    path: Path
+    config: str
+    version: str
+    status: str
+    phase_names: list[str]
+    timeseries: dict[str, np.ndarray]
+    snapshots: list[dict] = field(default_factory=list)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.timeseries[name]
+
+
+def read_results(path: str | Path) -> Results:
+    """Read a results file: its config, time series and snapshots as NumPy arrays.
+
+    Each snapshot is a dict of its datasets plus its attributes (``time``,
+    ``porosity``, ``step``, ``phase``).
+    """
+    path = Path(path)
+    try:
+        h5 = h5py.File(path, "r")
+    except (OSError, FileNotFoundError) as err:
+        raise ResultsError(f"cannot read results file {path}: {err}") from None
+    with h5:
+        if "timeseries" not in h5 or "config" not in h5.attrs:
+            raise ResultsError(f"{path} is not an ipsdem results file (no timeseries or config)")
+        ts = {name: h5["timeseries"][name][()] for name in h5["timeseries"]}
+        snaps = []
+        for key in sorted(h5["snapshots"], key=int):
+            g = h5["snapshots"][key]
+            snap = {name: g[name][()] for name in g}
+            snap.update({k: v.item() if hasattr(v, "item") else v for k, v in g.attrs.items()})
+            snaps.append(snap)
+        names = [n.decode() if isinstance(n, bytes) else str(n) for n in h5.attrs["phase_names"]]
+        return Results(
+            path=path,
+            config=str(h5.attrs["config"]),
+            version=str(h5.attrs["ipsdem_version"]),
+            status=str(h5.attrs.get("status", "unknown")),
+            phase_names=names,
+            timeseries=ts,
+            snapshots=snaps,
+        )

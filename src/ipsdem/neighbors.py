@@ -1,0 +1,206 @@
+"""Neighbour search: a cell list with a Verlet skin, and contact history carried by pair key.
+
+The list is a half list: each pair ``(i, j)`` with ``i < j`` appears once, sorted by
+its key ``i * N + j``, so that its entries form one row per particle ``i``
+(compressed-row form, ``row_ptr``).  A transposed index (``col_ptr``,
+``col_idx``) lists, for every particle ``j``, the pairs in which it is the
+second member; the force accumulation reads both and so needs no atomic
+writes.  A pair is listed when its centres are closer than ``r_i + r_j +
+skin``; the list stays valid until some particle has moved more than half
+the skin.  Periodic pairs use the minimum image, so a pair has one key
+whichever image it is seen through; this needs box lengths of at least twice
+the largest cut-off, which the configuration checks.
+"""
+
+import numpy as np
+from numba import njit, prange
+
+from ipsdem.params import LATERAL, LATERAL_PERIODIC, LX, LY, RCYL
+from ipsdem.space import minimum_image
+
+
+@njit(cache=True)
+def _grid(x, r, box, skin):
+    periodic = int(box[LATERAL]) == LATERAL_PERIODIC
+    cs = 2.0 * r.max() + skin
+    if periodic:
+        lo0, lo1 = 0.0, 0.0
+        ext0, ext1 = box[LX], box[LY]
+    else:
+        lo0, lo1 = -box[RCYL], -box[RCYL]
+        ext0, ext1 = 2.0 * box[RCYL], 2.0 * box[RCYL]
+    lo2 = x[:, 2].min()
+    ext2 = x[:, 2].max() - lo2
+    nc0 = max(1, int(ext0 / cs))
+    nc1 = max(1, int(ext1 / cs))
+    nc2 = max(1, int(ext2 / cs))
+    lo = np.array([lo0, lo1, lo2])
+    size = np.array([ext0 / nc0, ext1 / nc1, max(ext2 / nc2, cs)])
+    nc = np.array([nc0, nc1, nc2])
+    return periodic, lo, size, nc
+
+
+@njit(cache=True)
+def _cell_of(x, lo, size, nc):
+    n = x.shape[0]
+    cell = np.empty((n, 3), dtype=np.int64)
+    for i in range(n):
+        for d in range(3):
+            c = int((x[i, d] - lo[d]) / size[d])
+            if c < 0:
+                c = 0
+            elif c >= nc[d]:
+                c = nc[d] - 1
+            cell[i, d] = c
+    return cell
+
+
+@njit(cache=True, inline="always")
+def _neighbour_cells(c, n, wraps):
+    """The distinct cells c-1, c, c+1 along one axis (wrapped or clipped)."""
+    out = np.empty(3, dtype=np.int64)
+    k = 0
+    for off in (-1, 0, 1):
+        q = c + off
+        if wraps:
+            q = q % n
+        elif q < 0 or q >= n:
+            continue
+        dup = False
+        for m in range(k):
+            if out[m] == q:
+                dup = True
+        if not dup:
+            out[k] = q
+            k += 1
+    return out[:k]
+
+
+@njit(cache=True, inline="always")
+def _within(x, r, i, j, periodic, lx, ly, skin):
+    d0 = x[i, 0] - x[j, 0]
+    d1 = x[i, 1] - x[j, 1]
+    d2 = x[i, 2] - x[j, 2]
+    if periodic:
+        d0 = minimum_image(d0, lx)
+        d1 = minimum_image(d1, ly)
+    cut = r[i] + r[j] + skin
+    return d0 * d0 + d1 * d1 + d2 * d2 < cut * cut
+
+
+@njit(cache=True, parallel=True)
+def _scan(x, r, box, skin, cell, start, order, nc, periodic, row_ptr, out_j, fill):
+    """Count (fill=False) or write (fill=True) the partners j > i of every particle i."""
+    n = x.shape[0]
+    lx = box[LX]
+    ly = box[LY]
+    counts = np.zeros(n, dtype=np.int64)
+    for i in prange(n):
+        c0 = _neighbour_cells(cell[i, 0], nc[0], periodic)
+        c1 = _neighbour_cells(cell[i, 1], nc[1], periodic)
+        c2 = _neighbour_cells(cell[i, 2], nc[2], False)
+        k = 0
+        base = row_ptr[i] if fill else 0
+        for a in c0:
+            for b in c1:
+                for c in c2:
+                    q = (a * nc[1] + b) * nc[2] + c
+                    for s in range(start[q], start[q + 1]):
+                        j = order[s]
+                        if j > i and _within(x, r, i, j, periodic, lx, ly, skin):
+                            if fill:
+                                out_j[base + k] = j
+                            k += 1
+        counts[i] = k
+        if fill:  # insertion sort of the row: keys then come out sorted
+            for u in range(base + 1, base + k):
+                v = out_j[u]
+                w = u - 1
+                while w >= base and out_j[w] > v:
+                    out_j[w + 1] = out_j[w]
+                    w -= 1
+                out_j[w + 1] = v
+    return counts
+
+
+@njit(cache=True)
+def build_pairs(x, r, box, skin):
+    """Half neighbour list of all pairs closer than ``r_i + r_j + skin``.
+
+    Returns ``(pi, pj, row_ptr, col_ptr, col_idx)``: pair members (int64,
+    sorted by key ``i * N + j``), the row pointer of the pairs of each first
+    member, and the transposed index of the pairs of each second member.
+    """
+    n = x.shape[0]
+    periodic, lo, size, nc = _grid(x, r, box, skin)
+    cell = _cell_of(x, lo, size, nc)
+    ncell = nc[0] * nc[1] * nc[2]
+    flat = (cell[:, 0] * nc[1] + cell[:, 1]) * nc[2] + cell[:, 2]
+    start = np.zeros(ncell + 1, dtype=np.int64)
+    for i in range(n):
+        start[flat[i] + 1] += 1
+    for q in range(ncell):
+        start[q + 1] += start[q]
+    order = np.empty(n, dtype=np.int64)
+    slot = start[:-1].copy()
+    for i in range(n):
+        order[slot[flat[i]]] = i
+        slot[flat[i]] += 1
+    row_ptr = np.zeros(n + 1, dtype=np.int64)
+    dummy = np.empty(0, dtype=np.int64)
+    counts = _scan(x, r, box, skin, cell, start, order, nc, periodic, row_ptr, dummy, False)
+    for i in range(n):
+        row_ptr[i + 1] = row_ptr[i] + counts[i]
+    npair = row_ptr[n]
+    pj = np.empty(npair, dtype=np.int64)
+    _scan(x, r, box, skin, cell, start, order, nc, periodic, row_ptr, pj, True)
+    pi = np.empty(npair, dtype=np.int64)
+    for i in range(n):
+        for k in range(row_ptr[i], row_ptr[i + 1]):
+            pi[k] = i
+    col_ptr = np.zeros(n + 1, dtype=np.int64)
+    for k in range(npair):
+        col_ptr[pj[k] + 1] += 1
+    for i in range(n):
+        col_ptr[i + 1] += col_ptr[i]
+    col_idx = np.empty(npair, dtype=np.int64)
+    slot = col_ptr[:-1].copy()
+    for k in range(npair):
+        col_idx[slot[pj[k]]] = k
+        slot[pj[k]] += 1
+    return pi, pj, row_ptr, col_ptr, col_idx
+
+
+@njit(cache=True, parallel=True)
+def carry_history(old_keys, old_s, old_delta, pi, pj, n):
+    """Contact history of the new list, looked up by pair key in the old one.
+
+    Pairs new to the list start with zero history.  ``old_keys`` must be
+    sorted (they are, as built by :func:`build_pairs`).
+    """
+    npair = pi.shape[0]
+    s = np.zeros((npair, 3))
+    delta = np.zeros(npair)
+    nold = old_keys.shape[0]
+    for k in prange(npair):
+        key = pi[k] * n + pj[k]
+        q = np.searchsorted(old_keys, key)
+        if q < nold and old_keys[q] == key:
+            s[k, 0] = old_s[q, 0]
+            s[k, 1] = old_s[q, 1]
+            s[k, 2] = old_s[q, 2]
+            delta[k] = old_delta[q]
+    return s, delta
+
+
+def brute_force_pairs(x, r, box, skin):
+    """All pairs closer than ``r_i + r_j + skin`` by direct comparison (for tests)."""
+    x = np.asarray(x)
+    d = x[:, None, :] - x[None, :, :]
+    if int(box[LATERAL]) == LATERAL_PERIODIC:
+        for axis, length in ((0, box[LX]), (1, box[LY])):
+            d[..., axis] -= length * np.floor(d[..., axis] / length + 0.5)
+    dist2 = (d**2).sum(-1)
+    cut = r[:, None] + r[None, :] + skin
+    i, j = np.nonzero(np.triu(dist2 < cut**2, k=1))
+    return i.astype(np.int64), j.astype(np.int64)

@@ -1,0 +1,79 @@
+"""Bulk quantities of a state: porosity, strain, coordination, energy, contact data."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ipsdem.params import LATERAL, LATERAL_PERIODIC, LX, LY, SIGMA_TOP, ZBOT, ZTOP
+from ipsdem.space import sample_volume
+from ipsdem.state import State, sphere_inertia
+
+
+def solid_volume(r: np.ndarray) -> float:
+    """Sum of the full sphere volumes ``sum(4/3 pi r^3)``; overlaps are not subtracted."""
+    return float(4.0 / 3.0 * math.pi * np.sum(r**3))
+
+
+def porosity(state: State) -> float:
+    """``phi = 1 - sum(4/3 pi r^3) / V_sample`` (paper section 3.3, physics.md section 4)."""
+    return 1.0 - solid_volume(state.r) / sample_volume(state.box)
+
+
+def height(state: State) -> float:
+    """Distance between the bottom and top planes."""
+    return float(state.box[ZTOP] - state.box[ZBOT])
+
+
+def coordination(state: State) -> float:
+    """Mean number of load-bearing sphere-sphere contacts per sphere, ``2 Nc / N``."""
+    return 2.0 * float(np.count_nonzero(state.pfn > 0.0)) / state.n
+
+
+def kinetic_energy(state: State) -> float:
+    """Translational plus rotational kinetic energy ``sum(m v^2 + I w^2) / 2``."""
+    inertia = sphere_inertia(state.r, state.m)
+    return 0.5 * float(np.sum(state.m * np.einsum("ij,ij->i", state.v, state.v))
+                       + np.sum(inertia * np.einsum("ij,ij->i", state.w, state.w)))
+
+
+def _separation(state: State, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    d = state.x[i] - state.x[j]
+    if int(state.box[LATERAL]) == LATERAL_PERIODIC:
+        for axis, length in ((0, state.box[LX]), (1, state.box[LY])):
+            d[:, axis] -= length * np.floor(d[:, axis] / length + 0.5)
+    return d
+
+
+def contacts(state: State) -> dict[str, np.ndarray]:
+    """Arrays of the sphere-sphere contacts (pairs whose spheres intersect).
+
+    ``normal`` points from ``j`` to ``i``; ``normal_force`` and
+    ``tangential_force`` are the forces on ``i`` (N); ``overlap`` the total
+    overlap ``dx``, ``dissolved_overlap`` ``delta`` (m), ``contact_area`` the
+    lens area ``A`` (m^2).
+    """
+    d = _separation(state, state.pi, state.pj)
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+    overlap = state.r[state.pi] + state.r[state.pj] - dist
+    touch = overlap > 0.0
+    n = d[touch] / dist[touch, None]
+    fn = state.pfn[touch]
+    fvec = state.pF[touch]
+    normal_force = fn[:, None] * n
+    return {
+        "i": state.pi[touch].copy(),
+        "j": state.pj[touch].copy(),
+        "normal": n,
+        "normal_force": normal_force,
+        "tangential_force": fvec - normal_force,
+        "overlap": overlap[touch],
+        "dissolved_overlap": state.hd[touch].copy(),
+        "contact_area": state.parea[touch].copy(),
+    }
+
+
+def wall_stress(state: State) -> float:
+    """Axial stress on the top plane: sum of its normal contact forces over its area."""
+    return float(state.box[SIGMA_TOP])

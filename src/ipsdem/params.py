@@ -1,0 +1,78 @@
+"""Packed parameter records handed to the compiled kernels.
+
+The kernels take two small float64 arrays instead of dozens of scalars:
+
+* ``par`` (length ``NPAR``): material and integration constants, set when a
+  phase starts and read-only inside the kernels;
+* ``box`` (length ``NBOX``): the boundary state (wall positions, the servo's
+  velocity and set point), which the kernels update as the top wall moves.
+
+The index names below are module-level integers, which numba folds into
+compile-time constants.  Values are validated and converted to SI once, in
+:mod:`ipsdem.config`; nothing here checks them again.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# --- par: material and integration constants --------------------------------
+KN = 0  # particle normal stiffness [N/m]
+KS = 1  # particle tangential stiffness [N/m]
+MU = 2  # particle friction coefficient [-]
+KWN = 3  # wall normal stiffness [N/m]
+KWS = 4  # wall tangential stiffness [N/m]
+MUW = 5  # wall friction coefficient [-]
+DT = 6  # time step [s]
+GRAVITY = 7  # gravitational acceleration along -z [m/s^2]
+DAMPING = 8  # local (Cundall) damping coefficient in [0, 1)
+PS_LAW = 9  # pressure-solution law: 0 off, 1 diffusion, 2 interface
+PS_Z = 10  # kinetic constant Z in model units (Z_d m^3/(Pa s) or Z_i m/(Pa s))
+PS_C = 11  # geometric prefactor C_d or C_i [-]
+PS_WALLS = 12  # 1.0: pressure solution also at sphere-wall contacts
+SKIN = 13  # Verlet skin [m]
+MAX_SPEED = 14  # blow-up guard: largest particle speed allowed [m/s]
+MAX_OVERLAP = 15  # blow-up guard: largest elastic overlap / radius allowed [-]
+NPAR = 16
+
+PS_OFF = 0
+PS_DIFFUSION = 1
+PS_INTERFACE = 2
+
+# --- box: boundary state ----------------------------------------------------
+LATERAL = 0  # 0: periodic in x and y, 1: rigid vertical cylinder about the z axis
+LX = 1  # periodic box length along x [m]
+LY = 2  # periodic box length along y [m]
+RCYL = 3  # cylinder radius [m]
+ZBOT = 4  # bottom plane height [m]
+ZTOP = 5  # top plane height [m]
+VTOP = 6  # top plane velocity along z [m/s]
+TOP_MODE = 7  # 0 fixed, 1 set velocity, 2 servo on axial stress
+SIGMA_TARGET = 8  # servo set point: compressive axial stress [Pa]
+GAIN = 9  # servo gain: wall velocity per stress error [m/(Pa s)]
+VMAX = 10  # servo speed limit [m/s]
+AREA = 11  # area of the top plane [m^2]
+SIGMA_TOP = 12  # axial stress measured on the top plane at the last step [Pa]
+SIGMA_BOT = 13  # axial stress measured on the bottom plane at the last step [Pa]
+NBOX = 14
+
+LATERAL_PERIODIC = 0
+LATERAL_CYLINDER = 1
+
+TOP_FIXED = 0
+TOP_VELOCITY = 1
+TOP_SERVO = 2
+
+# Wall slots in the per-particle wall-contact history arrays (N, NWALL, ...).
+WALL_BOTTOM = 0
+WALL_TOP = 1
+WALL_CYLINDER = 2
+NWALL = 3
+
+
+def empty_par() -> np.ndarray:
+    return np.zeros(NPAR)
+
+
+def empty_box() -> np.ndarray:
+    return np.zeros(NBOX)

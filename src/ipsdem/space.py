@@ -1,0 +1,34 @@
+"""Geometry of the sample space: periodic images, walls and the sample volume."""
+
+import math
+
+from numba import njit
+
+from ipsdem.params import AREA, LATERAL, LATERAL_PERIODIC, LX, LY, RCYL, ZBOT, ZTOP
+
+
+@njit(cache=True, inline="always")
+def minimum_image(d: float, length: float) -> float:
+    """Shortest periodic separation along one axis: ``d - L * round(d / L)`` (derived)."""
+    return d - length * math.floor(d / length + 0.5)
+
+
+@njit(cache=True, inline="always")
+def wrap(x: float, length: float) -> float:
+    """Position folded into ``[0, L)`` (derived)."""
+    y = x - length * math.floor(x / length)
+    if y >= length:  # round-off when x is a tiny negative number
+        y -= length
+    return y
+
+
+def top_area(box) -> float:
+    """Area of the top and bottom planes: ``Lx * Ly`` (periodic) or ``pi R^2`` (cylinder)."""
+    if int(box[LATERAL]) == LATERAL_PERIODIC:
+        return float(box[LX] * box[LY])
+    return float(math.pi * box[RCYL] ** 2)
+
+
+def sample_volume(box) -> float:
+    """Volume bounded by the walls (and the periodic box): area times wall gap (physics.md section 4)."""
+    return float(box[AREA] * (box[ZTOP] - box[ZBOT]))

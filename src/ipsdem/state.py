@@ -1,0 +1,172 @@
+"""The complete simulation state as plain arrays, and the driver that advances it.
+
+:class:`State` holds everything needed to continue a run bit for bit:
+particle arrays, the neighbour list with its contact history, the wall-contact
+history, the packed parameters and boundary state, and the clock.
+:meth:`State.advance` runs the compiled loop of :mod:`ipsdem.engine`,
+rebuilding the neighbour list whenever the loop asks for it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ipsdem import engine
+from ipsdem.neighbors import build_pairs, carry_history
+from ipsdem.params import NWALL, SKIN
+
+
+class BlowUpError(RuntimeError):
+    """The state became non-physical (non-finite, or a particle far too fast)."""
+
+    def __init__(self, message: str, step: int, particle: int):
+        super().__init__(message)
+        self.step = step
+        self.particle = particle
+
+
+def sphere_mass(radius: np.ndarray, density: float) -> np.ndarray:
+    """Mass of a sphere ``m = 4/3 pi r^3 rho`` (derived)."""
+    return 4.0 / 3.0 * math.pi * radius**3 * density
+
+
+def sphere_inertia(radius: np.ndarray, mass: np.ndarray) -> np.ndarray:
+    """Moment of inertia of a solid sphere ``I = 2/5 m r^2`` (derived)."""
+    return 0.4 * mass * radius**2
+
+
+@dataclass
+class State:
+    x: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    r: np.ndarray
+    m: np.ndarray
+    par: np.ndarray
+    box: np.ndarray
+    f: np.ndarray = None
+    t: np.ndarray = None
+    disp: np.ndarray = None
+    inv_m: np.ndarray = None
+    inv_i: np.ndarray = None
+    # neighbour list and pair history
+    pi: np.ndarray = None
+    pj: np.ndarray = None
+    row_ptr: np.ndarray = None
+    col_ptr: np.ndarray = None
+    col_idx: np.ndarray = None
+    hs: np.ndarray = None
+    hd: np.ndarray = None
+    pF: np.ndarray = None
+    pC: np.ndarray = None
+    pfn: np.ndarray = None
+    parea: np.ndarray = None
+    # wall-contact history, one slot per wall
+    ws: np.ndarray = None
+    wd: np.ndarray = None
+    wfn: np.ndarray = None
+    time: float = 0.0
+    step: int = 0
+    rebuilds: int = 0
+    info: np.ndarray = field(default_factory=engine.new_info)
+
+    @classmethod
+    def create(cls, x, r, density, par, box, v=None, w=None) -> "State":
+        """A state at rest (unless ``v``, ``w`` given) with no contact history."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        r = np.ascontiguousarray(r, dtype=np.float64)
+        n = len(r)
+        m = sphere_mass(r, density)
+        st = cls(
+            x=x.copy(),
+            v=np.zeros((n, 3)) if v is None else np.array(v, dtype=np.float64),
+            w=np.zeros((n, 3)) if w is None else np.array(w, dtype=np.float64),
+            r=r.copy(),
+            m=m,
+            par=np.array(par, dtype=np.float64),
+            box=np.array(box, dtype=np.float64),
+        )
+        st.f = np.zeros((n, 3))
+        st.t = np.zeros((n, 3))
+        st.ws = np.zeros((n, NWALL, 3))
+        st.wd = np.zeros((n, NWALL))
+        st.wfn = np.zeros((n, NWALL))
+        st.update_masses()
+        st.rebuild(carry=False)
+        st.evaluate()
+        return st
+
+    @property
+    def n(self) -> int:
+        return len(self.r)
+
+    def update_masses(self) -> None:
+        self.inv_m = 1.0 / self.m
+        self.inv_i = 1.0 / sphere_inertia(self.r, self.m)
+
+    def pair_keys(self) -> np.ndarray:
+        """Key ``i * N + j`` of every listed pair (sorted)."""
+        return self.pi * self.n + self.pj
+
+    def rebuild(self, carry: bool = True) -> None:
+        """New neighbour list; contact history carried over by pair key."""
+        pi, pj, row_ptr, col_ptr, col_idx = build_pairs(self.x, self.r, self.box, self.par[SKIN])
+        if carry and self.pi is not None:
+            hs, hd = carry_history(self.pair_keys(), self.hs, self.hd, pi, pj, self.n)
+        else:
+            hs = np.zeros((len(pi), 3))
+            hd = np.zeros(len(pi))
+        self.pi, self.pj = pi, pj
+        self.row_ptr, self.col_ptr, self.col_idx = row_ptr, col_ptr, col_idx
+        self.hs, self.hd = hs, hd
+        npair = len(pi)
+        self.pF = np.zeros((npair, 3))
+        self.pC = np.zeros((npair, 3))
+        self.pfn = np.zeros(npair)
+        self.parea = np.zeros(npair)
+        self.disp = np.zeros((self.n, 3))
+        self.rebuilds += 1
+
+    def evaluate(self) -> None:
+        """Forces, torques and wall stresses of the current state (history untouched)."""
+        engine.evaluate_forces(
+            self.x, self.v, self.w, self.f, self.t, self.r, self.m,
+            self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_idx,
+            self.hs, self.hd, self.pF, self.pC, self.pfn, self.parea,
+            self.ws, self.wd, self.wfn, self.par, self.box,
+        )
+
+    def advance(self, nsteps: int) -> None:
+        """Run ``nsteps`` time steps, rebuilding the neighbour list when needed.
+
+        ``self.info[INFO_SERVO_ERR]`` keeps the largest relative servo error
+        seen since it was last reset.
+        """
+        done = 0
+        info = self.info
+        while done < nsteps:
+            info[engine.INFO_REBUILD] = 0.0
+            k = engine.advance(
+                nsteps - done, self.x, self.v, self.w, self.f, self.t, self.disp,
+                self.r, self.m, self.inv_m, self.inv_i,
+                self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_idx,
+                self.hs, self.hd, self.pF, self.pC, self.pfn, self.parea,
+                self.ws, self.wd, self.wfn, self.par, self.box, info,
+            )
+            done += k
+            self.step += k
+            if info[engine.INFO_BLOWUP]:
+                p = int(info[engine.INFO_PARTICLE])
+                raise BlowUpError(
+                    f"numerical blow-up at step {self.step}: particle {p} has speed "
+                    f"{np.linalg.norm(self.v[p]):.3g} m/s at position {self.x[p].tolist()}; "
+                    "likely causes: time step too large for the stiffness (lower "
+                    "run.dt_factor), stiffness too high, or servo gain / speed too high",
+                    step=self.step,
+                    particle=p,
+                )
+            if info[engine.INFO_REBUILD]:
+                self.rebuild()
