@@ -34,7 +34,13 @@ def read_csv(path: Path):
         if missing:
             raise ConfigError(f"sample.path: {path} has no column(s) {', '.join(missing)}; "
                               "a CSV sample needs a header with x, y, z, r")
-        rows = [[float(row[names[c]]) for c in ("x", "y", "z", "r")] for row in reader]
+        rows = []
+        for row in reader:
+            try:
+                rows.append([float(row[names[c]]) for c in ("x", "y", "z", "r")])
+            except (TypeError, ValueError):
+                raise ConfigError(f"sample.path: {path} line {reader.line_num}: x, y, z, r "
+                                  "must be numbers") from None
     if not rows:
         raise ConfigError(f"sample.path: {path} holds no spheres")
     data = np.array(rows)

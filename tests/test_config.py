@@ -1,0 +1,102 @@
+"""Configuration: validation messages name the key, the value and the allowed range."""
+
+import string
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from ipsdem.cli import EXAMPLES, example_text
+from ipsdem.config import ConfigError, loads_config, parse_config
+
+BASE = {
+    "sample": {"source": "lattice", "nx": 2, "ny": 2, "nz": 2, "radius": 1.0},
+    "domain": {"lateral": "periodic"},
+    "phase": [{"kind": "load", "stress": 1e6, "until": {"steps": 10}}],
+}
+
+
+def with_value(path, value):
+    import copy
+
+    data = copy.deepcopy(BASE)
+    node = data
+    for key in path[:-1]:
+        node = node.setdefault(key, {}) if isinstance(key, str) else node[key]
+    node[path[-1]] = value
+    return data
+
+
+def error_of(data):
+    with pytest.raises(ConfigError) as info:
+        parse_config(data)
+    return str(info.value)
+
+
+@pytest.mark.parametrize("name", EXAMPLES)
+def test_examples_are_valid_and_round_trip(name):
+    cfg = loads_config(example_text(name))
+    assert loads_config(cfg.to_toml()) == cfg
+
+
+def test_unknown_key_is_named_with_its_path():
+    msg = error_of(with_value(("material", "colour"), "red"))
+    assert "material.colour: unknown key" in msg
+    msg = error_of(with_value(("phase", 0, "until", "sttled"), 1e-4))
+    assert "phase[0].until.sttled: unknown key" in msg
+
+
+def test_out_of_range_value_names_key_value_and_range():
+    msg = error_of(with_value(("material", "friction"), -0.2))
+    assert "material.friction" in msg and "-0.2" in msg and "greater than or equal to 0" in msg
+    msg = error_of(with_value(("run", "dt_factor"), 0.9))
+    assert "run.dt_factor" in msg and "0.9" in msg and "less than or equal to 0.5" in msg
+
+
+def test_phase_kind_requirements():
+    data = with_value(("phase", 0), {"kind": "load", "until": {"steps": 1}})
+    assert "needs 'stress'" in error_of(data)
+    data = with_value(("phase", 0), {"kind": "move", "until": {"steps": 1}})
+    assert "needs 'velocity'" in error_of(data)
+    data = with_value(("phase", 0), {"kind": "fixed", "until": {"settled": 1e-4}})
+    assert "servo phases" in error_of(data)
+    data = with_value(("phase", 0), {"kind": "fixed", "until": {}})
+    assert "phase[0].until" in error_of(data)
+
+
+def test_bad_discriminator_lists_allowed_sources():
+    msg = error_of(with_value(("sample", "source"), "magic"))
+    assert "sample" in msg and "'lattice'" in msg and "'file'" in msg
+
+
+def test_not_toml():
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        loads_config("[sample\nsource=")
+
+
+@settings(max_examples=60, deadline=None)
+@given(value=st.one_of(st.floats(max_value=0.0), st.sampled_from([float("nan"), float("inf")])))
+def test_non_positive_or_non_finite_stiffness_rejected(value):
+    msg = error_of(with_value(("material", "normal_stiffness"), value))
+    assert "material.normal_stiffness" in msg
+
+
+@settings(max_examples=60, deadline=None)
+@given(key=st.text(alphabet=string.ascii_lowercase + "_", min_size=1, max_size=12))
+def test_any_unknown_key_in_run_table_is_rejected(key):
+    known = {"seed", "dt", "dt_factor", "skin", "threads", "max_speed", "max_overlap"}
+    data = with_value(("run", key), 1)
+    if key in known:
+        parse_config(data)
+    else:
+        assert f"run.{key}: unknown key" in error_of(data)
+
+
+@settings(max_examples=60, deadline=None)
+@given(friction=st.floats(min_value=0.0, max_value=10.0), stress=st.floats(1e3, 1e9))
+def test_valid_values_are_kept_exactly(friction, stress):
+    data = with_value(("material", "friction"), friction)
+    data["phase"][0]["stress"] = stress
+    cfg = parse_config(data)
+    assert cfg.material.friction == friction and cfg.phase[0].stress == stress
+    assert loads_config(cfg.to_toml()) == cfg

@@ -1,0 +1,94 @@
+"""Results files and the command line."""
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import ipsdem
+from ipsdem.cli import example_text, main
+from ipsdem.config import loads_config
+from ipsdem.io.results import SNAPSHOT_CONTACTS, SNAPSHOT_PARTICLES, TIMESERIES, ResultsError
+
+from conftest import lattice_config
+
+
+@pytest.fixture
+def small_config(tmp_path):
+    path = tmp_path / "small.toml"
+    path.write_text(lattice_config(nx=3, ny=3, nz=4, extra_phases="""
+[[phase]]
+name = "hold"
+kind = "hold"
+stress = 1e6
+until = { steps = 1000 }
+""", output="[output]\nsample_every = 100\nsnapshot_every = 500"))
+    return path
+
+
+def test_run_writes_complete_results(small_config, tmp_path):
+    out = tmp_path / "out.h5"
+    result = CliRunner().invoke(main, ["run", str(small_config), "-o", str(out), "-q"])
+    assert result.exit_code == 0, result.output
+    assert "complete:" in result.output and "porosity" in result.output
+    res = ipsdem.read_results(out)
+    assert res.status == "complete" and res.version == ipsdem.__version__
+    assert loads_config(res.config) == loads_config(small_config.read_text())
+    assert res.phase_names == ["load", "hold"]
+    n = len(res["time"])
+    assert set(TIMESERIES) <= set(res.timeseries) and n > 10
+    assert all(len(v) == n for v in res.timeseries.values())
+    assert np.all(np.diff(res["time"]) > 0) and np.all(np.diff(res["step"]) > 0)
+    assert set(np.unique(res["phase"])) == {0, 1}
+    np.testing.assert_allclose(res["wall_stress"][res["phase"] == 1], 1e6, rtol=1e-4)
+    # strain rate is the derivative of the strain between samples
+    rate = np.diff(res["axial_strain"]) / np.diff(res["time"])
+    np.testing.assert_allclose(res["axial_strain_rate"][1:], rate, rtol=1e-9, atol=1e-15)
+    # snapshots: every 500 steps and at the end of each phase
+    assert len(res.snapshots) >= 3
+    last = res.snapshots[-1]
+    for name in SNAPSHOT_PARTICLES + SNAPSHOT_CONTACTS:
+        assert name in last
+    assert last["position"].shape == (36, 3) and last["normal_force"].shape[1] == 3
+    assert last["porosity"] == pytest.approx(res["porosity"][-1])
+    assert np.all(last["overlap"] > 0) and np.all(last["contact_area"] > 0)
+
+
+def test_bad_config_fails_before_work(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(lattice_config().replace("friction = 0.6", "friction = -1"))
+    out = tmp_path / "never.h5"
+    result = CliRunner().invoke(main, ["run", str(path), "-o", str(out)])
+    assert result.exit_code != 0
+    assert "material.friction" in result.output and "-1" in result.output
+    assert not out.exists()
+
+
+def test_unwritable_output_is_a_clear_error(small_config, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    result = CliRunner().invoke(main, ["run", str(small_config), "-o", str(blocker / "r.h5")])
+    assert result.exit_code != 0 and "cannot write results" in result.output
+
+
+def test_reading_a_non_results_file_is_a_clear_error(tmp_path):
+    path = tmp_path / "junk.h5"
+    path.write_bytes(b"not hdf5")
+    with pytest.raises(ResultsError, match="cannot read results file"):
+        ipsdem.read_results(path)
+
+
+def test_example_check_and_help():
+    runner = CliRunner()
+    result = runner.invoke(main, ["example", "lattice"])
+    assert result.exit_code == 0 and result.output == example_text("lattice")
+    result = runner.invoke(main, ["--help"])
+    for cmd in ("run", "demo", "example", "check"):
+        assert cmd in result.output
+
+
+def test_demo_runs(tmp_path):
+    out = tmp_path / "demo.h5"
+    result = CliRunner().invoke(main, ["demo", "-o", str(out), "-q"])
+    assert result.exit_code == 0, result.output
+    res = ipsdem.read_results(out)
+    assert res["wall_stress"][-1] == pytest.approx(1e6, rel=1e-4)

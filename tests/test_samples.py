@@ -1,0 +1,139 @@
+"""Sample sources: lattice geometry and sphere files (CSV, LAMMPS data)."""
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ipsdem import params as P
+from ipsdem.config import ConfigError, loads_config
+from ipsdem.sample import lattice, read_csv, read_lammps_data
+from ipsdem.simulation import Simulation
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "config.md"
+
+
+def test_lattice_geometry():
+    x, r = lattice(2, 3, 4, 0.5, gap=0.1)
+    assert x.shape == (24, 3) and np.all(r == 0.5)
+    assert x[:, 2].min() == pytest.approx(0.5)
+    pitch = 1.1
+    np.testing.assert_allclose(np.unique(np.round(x[:, 0], 12)), [0.55, 0.55 + pitch])
+
+
+def test_csv_and_lammps_files_give_the_same_spheres(tmp_path, rng):
+    n = 20
+    x = rng.uniform(0, 10, size=(n, 3))
+    r = rng.uniform(0.5, 1.0, size=n)
+    csv = tmp_path / "s.csv"
+    x = x.tolist()
+    r = r.tolist()
+    csv.write_text("id,x,y,z,r\n" + "".join(
+        f"{k},{x[k][0]!r},{x[k][1]!r},{x[k][2]!r},{r[k]!r}\n" for k in range(n)))
+    data = tmp_path / "s.data"
+    order = rng.permutation(n)  # ids out of order in the file
+    data.write_text(
+        "LAMMPS data file\n\n" f"{n} atoms\n1 atom types\n\n"
+        "0 10 xlo xhi\n0 10 ylo yhi\n0 10 zlo zhi\n\nAtoms # sphere\n\n" + "".join(
+            f"{k + 1} 1 {2 * r[k]!r} 2100 {x[k][0]!r} {x[k][1]!r} {x[k][2]!r} 0 0 0\n"
+            for k in order) + "\nVelocities\n\n" + "".join(f"{k + 1} 0 0 0 0 0 0\n" for k in range(n)))
+    xc, rc = read_csv(csv)
+    xl, rl = read_lammps_data(data)
+    np.testing.assert_array_equal(xc, x)
+    np.testing.assert_array_equal(rc, r)
+    np.testing.assert_array_equal(xl, x)
+    np.testing.assert_allclose(rl, r, rtol=1e-15)
+
+
+def test_file_sample_runs_in_a_cylinder(tmp_path):
+    x, r = lattice(3, 3, 3, 1.0)
+    x[:, :2] -= 3.0
+    (tmp_path / "s.csv").write_text("x,y,z,r\n" + "".join(
+        f"{a},{b},{c},{d}\n" for (a, b, c), d in zip(x, r)))
+    (tmp_path / "c.toml").write_text("""
+[sample]
+source = "file"
+path = "s.csv"
+[domain]
+lateral = "cylinder"
+radius = 4.0
+[[phase]]
+kind = "load"
+stress = 1e5
+damping = 0.1
+until = { settled = 1e-5, steps = 50000 }
+""")
+    from ipsdem.config import load_config
+
+    sim = Simulation(load_config(tmp_path / "c.toml"))
+    sim.run(progress=False)
+    assert abs(sim.state.box[P.SIGMA_TOP] - 1e5) / 1e5 < 1e-5
+
+
+def test_missing_columns_and_files_are_clear(tmp_path):
+    bad = tmp_path / "b.csv"
+    bad.write_text("x,y,z\n1,2,3\n")
+    with pytest.raises(ConfigError, match="no column"):
+        read_csv(bad)
+    bad.write_text("x,y,z,r\n1,2,3,4\n1,2,three,4\n")
+    with pytest.raises(ConfigError, match="line 3"):
+        read_csv(bad)
+    cfg = loads_config("""
+[sample]
+source = "file"
+path = "nowhere.csv"
+[domain]
+lateral = "periodic"
+size = [10.0, 10.0]
+[[phase]]
+kind = "fixed"
+until = { steps = 1 }
+""")
+    with pytest.raises(ConfigError, match="does not exist"):
+        Simulation(cfg)
+
+
+def test_sphere_outside_cylinder_is_rejected():
+    cfg = loads_config("""
+[sample]
+source = "lattice"
+nx = 4
+ny = 4
+nz = 1
+radius = 1.0
+[domain]
+lateral = "cylinder"
+radius = 4.0
+[[phase]]
+kind = "fixed"
+until = { steps = 1 }
+""")
+    with pytest.raises(ConfigError, match="domain.radius"):
+        Simulation(cfg)
+
+
+def test_small_periodic_box_is_rejected():
+    cfg = loads_config("""
+[sample]
+source = "lattice"
+nx = 1
+ny = 1
+nz = 2
+radius = 1.0
+[domain]
+lateral = "periodic"
+size = [3.0, 3.0]
+[[phase]]
+kind = "fixed"
+until = { steps = 1 }
+""")
+    with pytest.raises(ConfigError, match="domain.size"):
+        Simulation(cfg)
+
+
+def test_docs_examples_are_valid():
+    blocks = re.findall(r"```toml\n(.*?)```", DOCS.read_text(), flags=re.S)
+    assert len(blocks) >= 2
+    for block in blocks:
+        loads_config(block)
