@@ -97,15 +97,100 @@ class Servo(_Model):
     overlap equals the static overlap at the set point, see docs/config.md).
     """
 
-    gain_factor: Annotated[float, Field(gt=0.0, le=1.0)] = 0.05
+    gain_factor: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2
     max_speed: PositiveFloat | None = None
+    integral_steps: Annotated[int, Field(ge=0)] | None = None  # 0: proportional only
+
+
+# --- pressure solution --------------------------------------------------------
+class RealKinetics(_Model):
+    """The real material that the model stands for, to convert results to real units.
+
+    ``radius`` is the real grain radius that maps onto the model's r_min; the
+    real ``z`` is given directly or from a preset ``material`` at ``temperature``.
+    """
+
+    radius: PositiveFloat
+    z: PositiveFloat | None = None
+    material: Literal["halite"] | None = None
+    temperature: PositiveFloat | None = None  # K
+    estimate: Literal["low", "mean", "high"] = "mean"
+    dcs0: PositiveFloat | None = None
+    activation_enthalpy: PositiveFloat | None = None
+    molar_volume: PositiveFloat | None = None
+
+    @model_validator(mode="after")
+    def _z_or_material(self):
+        if self.z is None and (self.material is None or self.temperature is None):
+            raise ValueError("give either 'z' (real Z) or 'material' and 'temperature' (K)")
+        if self.z is not None and self.material is not None:
+            raise ValueError("give 'z' or 'material', not both")
+        return self
+
+    def real_z(self) -> float:
+        from ipsdem.kinetics import z_from_material
+
+        if self.z is not None:
+            return self.z
+        return z_from_material(self.material, self.temperature, self.estimate,
+                               dcs0=self.dcs0, activation_enthalpy=self.activation_enthalpy,
+                               molar_volume=self.molar_volume)
+
+
+class AdaptiveScaling(_Model):
+    """Quasi-static acceleration: the model's Z follows the slowest of two bounds.
+
+    The inertial number of the contacts' approach, ``I = <V_ps> sqrt(rho / sigma)``
+    over the strong contacts, is held at ``inertial_number``; and no strong
+    contact's dissolved overlap grows by more than ``max_growth`` of its elastic
+    overlap in one step.  Z changes by at most the factor ``max_change`` per update.
+    """
+
+    inertial_number: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-5
+    max_growth: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.01
+    max_change: Annotated[float, Field(gt=1.0, le=10.0)] = 1.1
+    z_min: PositiveFloat | None = None
+    z_max: PositiveFloat | None = None
+
+
+class PressureSolution(_Model):
+    """The pressure-solution contact law (switched on per phase)."""
+
+    law: Literal["diffusion", "interface", "off"] = "diffusion"
+    prefactor: PositiveFloat | None = None  # default 2 pi (diffusion), 1 (interface)
+    z: PositiveFloat | None = None  # model Z (m^3/(Pa s) diffusion, m/(Pa s) interface)
+    walls: bool = False
+    scaling: Literal["fixed", "adaptive"] = "fixed"
+    adaptive: AdaptiveScaling = AdaptiveScaling()
+    real: RealKinetics | None = None
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.law == "off":
+            return self
+        if self.scaling == "fixed" and self.z is None and self.real is None:
+            raise ValueError("give 'z' (model units) or a 'real' table to derive it from")
+        if self.law == "interface" and self.real is not None and self.real.material is not None:
+            raise ValueError("material presets are diffusion kinetics; for the interface law "
+                             "give real.z")
+        return self
+
+    @property
+    def c(self) -> float:
+        if self.prefactor is not None:
+            return self.prefactor
+        return 2.0 * math.pi if self.law == "diffusion" else 1.0
 
 
 # --- phases -----------------------------------------------------------------
+UNTIL_KEYS = ("time", "time_star", "steps", "strain", "porosity", "settled")
+
+
 class Until(_Model):
     """When a phase ends: at the first of the conditions given."""
 
     time: PositiveFloat | None = None
+    time_star: PositiveFloat | None = None
     steps: Annotated[int, Field(ge=1)] | None = None
     strain: PositiveFloat | None = None
     porosity: Annotated[float, Field(gt=0.0, lt=1.0)] | None = None
@@ -113,8 +198,8 @@ class Until(_Model):
 
     @model_validator(mode="after")
     def _one_at_least(self):
-        if all(getattr(self, k) is None for k in ("time", "steps", "strain", "porosity", "settled")):
-            raise ValueError("give at least one of time, steps, strain, porosity, settled")
+        if all(getattr(self, k) is None for k in UNTIL_KEYS):
+            raise ValueError("give at least one of " + ", ".join(UNTIL_KEYS))
         return self
 
 
@@ -137,6 +222,7 @@ class Phase(_Model):
     friction: NonNegFloat | None = None
     wall_friction: NonNegFloat | None = None
     check_every: Annotated[int, Field(ge=1)] = 100
+    pressure_solution: bool = False
 
     @model_validator(mode="after")
     def _kind_needs(self):
@@ -170,9 +256,18 @@ class Config(_Model):
     material: Material = Material()
     walls: Walls = Walls()
     servo: Servo = Servo()
+    pressure_solution: PressureSolution = PressureSolution(law="off")
     phase: Annotated[list[Phase], Field(min_length=1)]
     output: Output = Output()
     run: Run = Run()
+
+    @model_validator(mode="after")
+    def _ps_defined(self):
+        for k, p in enumerate(self.phase):
+            if p.pressure_solution and self.pressure_solution.law == "off":
+                raise ValueError(f"phase[{k}] turns pressure solution on, but "
+                                 "[pressure_solution] is missing or its law is 'off'")
+        return self
 
     def to_toml(self) -> str:
         return tomli_w.dumps(_drop_none(self.model_dump(mode="json")))

@@ -18,7 +18,9 @@ a fixed order, so the result is bitwise the same for any number of threads.
 """
 
 import math
+import types
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -27,6 +29,7 @@ from ipsdem.params import (
     AREA,
     DT,
     GAIN,
+    INTEGRAL_STEPS,
     LATERAL,
     LATERAL_PERIODIC,
     LX,
@@ -39,6 +42,7 @@ from ipsdem.params import (
     TOP_FIXED,
     TOP_MODE,
     TOP_SERVO,
+    VFF,
     VMAX,
     VTOP,
     WALL_BOTTOM,
@@ -56,19 +60,17 @@ INFO_STEP = 4  # step (within the call) at which it happened
 NINFO = 5
 
 
-@njit(cache=True, parallel=True)
 def evaluate_forces(x, v, w, f, t, r, m, pi, pj, row_ptr, col_ptr, col_idx,
-                    hs, hd, pF, pC, pfn, parea, ws, wd, wfn, par, box):
+                    hs, hd, pF, pC, pl, pfn, parea, ws, wd, wfn, par, box):
     """Forces and torques of the current state, leaving the history unchanged."""
     for k in prange(pi.shape[0]):
-        pair_contact(k, x, v, w, r, pi, pj, hs, hd, pF, pC, pfn, parea, par, box, 0.0)
+        pair_contact(k, x, v, w, r, pi, pj, hs, hd, pF, pC, pl, pfn, parea, par, box, 0.0)
     for i in prange(x.shape[0]):
-        particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC,
+        particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC, pl,
                         ws, wd, wfn, par, box, 0.0)
     _measure_walls(wfn, box)
 
 
-@njit(cache=True, inline="always")
 def _measure_walls(wfn, box):
     ftop = 0.0
     fbot = 0.0
@@ -79,22 +81,27 @@ def _measure_walls(wfn, box):
     box[SIGMA_BOT] = fbot / box[AREA]
 
 
-@njit(cache=True, inline="always")
 def _servo(box, info):
-    """Top-plane velocity for the next step (paper section 3.3).
+    """Top-plane velocity for the next step (paper section 3.3; integral part derived).
 
-    Servo: ``v = -gain * (sigma_target - sigma_measured)``, clipped to
-    ``+-vmax`` -- a proportional controller on the stress error, i.e. an
-    integral controller on the wall position, with no steady-state error.
+    Servo: ``v = v_ff - gain * (sigma_target - sigma_measured)``, clipped to
+    ``+-vmax``.  The proportional part is the paper's controller (an integral
+    controller on the wall position, no static error).  ``v_ff`` follows the
+    proportional part with time constant ``INTEGRAL_STEPS`` steps, so that
+    steady creep is tracked without a lag error; it is frozen while the
+    speed is clipped (no wind-up).
     """
     mode = int(box[TOP_MODE])
     if mode == TOP_SERVO:
         err = box[SIGMA_TARGET] - box[SIGMA_TOP]
-        vel = -box[GAIN] * err
+        vp = -box[GAIN] * err
+        vel = box[VFF] + vp
         if vel > box[VMAX]:
             vel = box[VMAX]
         elif vel < -box[VMAX]:
             vel = -box[VMAX]
+        elif box[INTEGRAL_STEPS] > 0.0:
+            box[VFF] += vp / box[INTEGRAL_STEPS]
         box[VTOP] = vel
         rel = abs(err) / box[SIGMA_TARGET]
         if rel > info[INFO_SERVO_ERR]:
@@ -103,9 +110,8 @@ def _servo(box, info):
         box[VTOP] = 0.0
 
 
-@njit(cache=True, parallel=True)
 def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
-            pi, pj, row_ptr, col_ptr, col_idx, hs, hd, pF, pC, pfn, parea,
+            pi, pj, row_ptr, col_ptr, col_idx, hs, hd, pF, pC, pl, pfn, parea,
             ws, wd, wfn, par, box, info):
     """Advance up to ``nsteps`` steps; return the number of steps taken.
 
@@ -114,7 +120,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
     the last rebuild; ``r``, ``m``, ``inv_m``, ``inv_i`` (N,).  Pair arrays
     as built by :func:`ipsdem.neighbors.build_pairs`, with history ``hs``
     (P, 3) tangential displacement and ``hd`` (P,) dissolved overlap, and
-    outputs ``pF``, ``pC`` (P, 3), ``pfn``, ``parea`` (P,).  Wall-contact
+    outputs ``pF``, ``pC`` (P, 3), branch lengths ``pl`` (P, 2), ``pfn``, ``parea`` (P,).  Wall-contact
     history ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).
     ``par`` and ``box`` as in :mod:`ipsdem.params`; ``info`` (NINFO,) reports.
 
@@ -143,9 +149,9 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
                 x[i, 1] = wrap(x[i, 1], ly)
         box[ZTOP] += box[VTOP] * dt
         for k in prange(npair):
-            pair_contact(k, x, v, w, r, pi, pj, hs, hd, pF, pC, pfn, parea, par, box, dt)
+            pair_contact(k, x, v, w, r, pi, pj, hs, hd, pF, pC, pl, pfn, parea, par, box, dt)
         for i in prange(n):
-            particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC,
+            particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC, pl,
                             ws, wd, wfn, par, box, dt)
             for d in range(3):
                 v[i, d] += half * f[i, d] * inv_m[i]
@@ -171,3 +177,33 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
 
 def new_info() -> np.ndarray:
     return np.zeros(NINFO)
+
+
+# One source, two compiled loops: prange runs as range in the serial one.
+# Small systems are faster serial (a parallel region costs microseconds to
+# start); results are bitwise equal either way.
+def _variant(func, suffix):
+    """A copy of ``func`` under its own name, so that each variant has its own cache entry."""
+    copy = types.FunctionType(func.__code__, func.__globals__, func.__name__ + suffix,
+                              func.__defaults__, func.__closure__)
+    copy.__qualname__ = func.__qualname__ + suffix
+    copy.__doc__ = func.__doc__
+    return copy
+
+
+_measure_walls = njit(cache=True, inline="always")(_measure_walls)
+_servo = njit(cache=True, inline="always")(_servo)
+evaluate_forces_serial = njit(cache=True)(_variant(evaluate_forces, "_serial"))
+evaluate_forces_parallel = njit(cache=True, parallel=True)(_variant(evaluate_forces, "_parallel"))
+advance_serial = njit(cache=True)(_variant(advance, "_serial"))
+advance_parallel = njit(cache=True, parallel=True)(_variant(advance, "_parallel"))
+
+#: particles from which the parallel loop is used when more than one thread is set
+PARALLEL_MIN_PARTICLES = 2000
+
+
+def kernels(n_particles: int):
+    """The (advance, evaluate_forces) pair to use for a system of this size."""
+    if n_particles >= PARALLEL_MIN_PARTICLES and numba.get_num_threads() > 1:
+        return advance_parallel, evaluate_forces_parallel
+    return advance_serial, evaluate_forces_serial

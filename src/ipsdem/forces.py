@@ -11,10 +11,13 @@ result does not depend on the number of threads:
    of the particle in a fixed order, the wall contacts, gravity and the
    local damping.
 
-The sign conventions: ``n`` points from ``j`` to ``i``; the tangential force
-``Ft`` acts on ``i`` at its contact point ``x_i - r_i n``, so that the torque on
-``i`` is ``-r_i n x Ft`` and on ``j`` (force ``-Ft`` at ``x_j + r_j n``) is
-``-r_j n x Ft``.
+The sign conventions: ``n`` points from ``j`` to ``i``.  Both spheres act at one
+contact point, the centre of their intersection circle, at the branch lengths
+``l_i = (d^2 + r_i^2 - r_j^2) / (2 d)`` and ``l_j = d - l_i`` from the centres
+(derived).  The tangential force ``Ft`` acts on ``i`` at ``x_i - l_i n``, so that
+the torque on ``i`` is ``-l_i n x Ft`` and on ``j`` (force ``-Ft`` at
+``x_j + l_j n``) is ``-l_j n x Ft``; the couple of the pair then vanishes and
+angular momentum is conserved.
 """
 
 import math
@@ -58,7 +61,7 @@ from ipsdem.space import minimum_image
 
 
 @njit(cache=True, inline="always")
-def pair_contact(k, x, v, w, r, pi, pj, hs, hd, pF, pC, pfn, parea, par, box, dt):
+def pair_contact(k, x, v, w, r, pi, pj, hs, hd, pF, pC, pl, pfn, parea, par, box, dt):
     """Force of listed pair ``k``; updates its history in place.
 
     ``dt`` is the step over which the history advances (zero to evaluate
@@ -88,6 +91,8 @@ def pair_contact(k, x, v, w, r, pi, pj, hs, hd, pF, pC, pfn, parea, par, box, dt
         pC[k, 0] = 0.0
         pC[k, 1] = 0.0
         pC[k, 2] = 0.0
+        pl[k, 0] = 0.0
+        pl[k, 1] = 0.0
         pfn[k] = 0.0
         parea[k] = 0.0
         return
@@ -97,10 +102,12 @@ def pair_contact(k, x, v, w, r, pi, pj, hs, hd, pF, pC, pfn, parea, par, box, dt
     nz = d2 / dist
     overlap = rsum - dist
     fn = linear_normal_force(par[KN], overlap, hd[k])
-    # velocity of i's contact point relative to j's: v_i - v_j - (r_i w_i + r_j w_j) x n
-    wr0 = ri * w[i, 0] + rj * w[j, 0]
-    wr1 = ri * w[i, 1] + rj * w[j, 1]
-    wr2 = ri * w[i, 2] + rj * w[j, 2]
+    li = (dist2 + ri * ri - rj * rj) / (2.0 * dist)
+    lj = dist - li
+    # velocity of i's contact point relative to j's: v_i - v_j - (l_i w_i + l_j w_j) x n
+    wr0 = li * w[i, 0] + lj * w[j, 0]
+    wr1 = li * w[i, 1] + lj * w[j, 1]
+    wr2 = li * w[i, 2] + lj * w[j, 2]
     vc0 = v[i, 0] - v[j, 0] - (wr1 * nz - wr2 * ny)
     vc1 = v[i, 1] - v[j, 1] - (wr2 * nx - wr0 * nz)
     vc2 = v[i, 2] - v[j, 2] - (wr0 * ny - wr1 * nx)
@@ -119,6 +126,8 @@ def pair_contact(k, x, v, w, r, pi, pj, hs, hd, pF, pC, pfn, parea, par, box, dt
     pC[k, 0] = ny * t2 - nz * t1
     pC[k, 1] = nz * t0 - nx * t2
     pC[k, 2] = nx * t1 - ny * t0
+    pl[k, 0] = li
+    pl[k, 1] = lj
     pfn[k] = fn
     area = math.pi * lens_radius_sq(dist, ri, rj)
     parea[k] = area
@@ -132,11 +141,12 @@ def _wall_contact(i, slot, h, nx, ny, nz, vwall_z, x, v, w, r, ws, wd, wfn, par,
     """One sphere-wall contact: returns its force and torque on the sphere (6 values).
 
     ``h`` is the distance from the centre to the wall and ``n`` the wall's
-    normal pointing into the sphere.  Same laws as between spheres, with the
-    wall's stiffness and friction (paper section 3.1).
+    normal pointing into the sphere; the contact point lies on the wall, at
+    the branch length ``h``.  Same laws as between spheres, with the wall's
+    stiffness and friction (paper section 3.1).
     """
-    ri = r[i]
-    overlap = ri - h
+    overlap = r[i] - h
+    arm = h
     if overlap <= 0.0:
         ws[i, slot, 0] = 0.0
         ws[i, slot, 1] = 0.0
@@ -145,9 +155,9 @@ def _wall_contact(i, slot, h, nx, ny, nz, vwall_z, x, v, w, r, ws, wd, wfn, par,
         wfn[i, slot] = 0.0
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     fn = linear_normal_force(par[KWN], overlap, wd[i, slot])
-    vc0 = v[i, 0] - ri * (w[i, 1] * nz - w[i, 2] * ny)
-    vc1 = v[i, 1] - ri * (w[i, 2] * nx - w[i, 0] * nz)
-    vc2 = v[i, 2] - ri * (w[i, 0] * ny - w[i, 1] * nx) - vwall_z
+    vc0 = v[i, 0] - arm * (w[i, 1] * nz - w[i, 2] * ny)
+    vc1 = v[i, 1] - arm * (w[i, 2] * nx - w[i, 0] * nz)
+    vc2 = v[i, 2] - arm * (w[i, 0] * ny - w[i, 1] * nx) - vwall_z
     vn = vc0 * nx + vc1 * ny + vc2 * nz
     s0, s1, s2, t0, t1, t2 = tangential_spring(
         ws[i, slot, 0], ws[i, slot, 1], ws[i, slot, 2], nx, ny, nz,
@@ -160,10 +170,10 @@ def _wall_contact(i, slot, h, nx, ny, nz, vwall_z, x, v, w, r, ws, wd, wfn, par,
     wfn[i, slot] = fn
     law = int(par[PS_LAW])
     if law != 0 and par[PS_WALLS] != 0.0:
-        area = math.pi * plane_radius_sq(ri, h)
+        area = math.pi * plane_radius_sq(r[i], h)
         wd[i, slot] += pressure_solution_rate(law, par[PS_C], par[PS_Z], fn, area) * dt
     return (fn * nx + t0, fn * ny + t1, fn * nz + t2,
-            -ri * (ny * t2 - nz * t1), -ri * (nz * t0 - nx * t2), -ri * (nx * t1 - ny * t0))
+            -arm * (ny * t2 - nz * t1), -arm * (nz * t0 - nx * t2), -arm * (nx * t1 - ny * t0))
 
 
 @njit(cache=True, inline="always")
@@ -177,7 +187,7 @@ def _damp(f, vel, alpha):
 
 
 @njit(cache=True, inline="always")
-def particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC,
+def particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC, pl,
                     ws, wd, wfn, par, box, dt):
     """Total force and torque on particle ``i`` into ``f[i]`` and ``t[i]``."""
     f0 = 0.0
@@ -190,21 +200,22 @@ def particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC,
         f0 += pF[k, 0]
         f1 += pF[k, 1]
         f2 += pF[k, 2]
-        c0 += pC[k, 0]
-        c1 += pC[k, 1]
-        c2 += pC[k, 2]
+        arm = pl[k, 0]
+        c0 += arm * pC[k, 0]
+        c1 += arm * pC[k, 1]
+        c2 += arm * pC[k, 2]
     for q in range(col_ptr[i], col_ptr[i + 1]):
         k = col_idx[q]
         f0 -= pF[k, 0]
         f1 -= pF[k, 1]
         f2 -= pF[k, 2]
-        c0 += pC[k, 0]
-        c1 += pC[k, 1]
-        c2 += pC[k, 2]
-    ri = r[i]
-    t0 = -ri * c0
-    t1 = -ri * c1
-    t2 = -ri * c2
+        arm = pl[k, 1]
+        c0 += arm * pC[k, 0]
+        c1 += arm * pC[k, 1]
+        c2 += arm * pC[k, 2]
+    t0 = -c0
+    t1 = -c1
+    t2 = -c2
     a0, a1, a2, b0, b1, b2 = _wall_contact(i, WALL_BOTTOM, x[i, 2] - box[ZBOT], 0.0, 0.0, 1.0,
                                            0.0, x, v, w, r, ws, wd, wfn, par, dt)
     f0 += a0

@@ -12,6 +12,8 @@ whichever image it is seen through; this needs box lengths of at least twice
 the largest cut-off, which the configuration checks.
 """
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
@@ -34,6 +36,8 @@ def _grid(x, r, box, skin):
     nc0 = max(1, int(ext0 / cs))
     nc1 = max(1, int(ext1 / cs))
     nc2 = max(1, int(ext2 / cs))
+    # a few spheres far apart in z must not make the grid huge: at most ~8 cells a sphere
+    nc2 = min(nc2, max(1, (8 * x.shape[0]) // (nc0 * nc1)))
     lo = np.array([lo0, lo1, lo2])
     size = np.array([ext0 / nc0, ext1 / nc1, max(ext2 / nc2, cs)])
     nc = np.array([nc0, nc1, nc2])
@@ -41,13 +45,15 @@ def _grid(x, r, box, skin):
 
 
 @njit(cache=True)
-def _cell_of(x, lo, size, nc):
+def _cell_of(x, lo, size, nc, periodic):
     n = x.shape[0]
     cell = np.empty((n, 3), dtype=np.int64)
     for i in range(n):
         for d in range(3):
-            c = int((x[i, d] - lo[d]) / size[d])
-            if c < 0:
+            c = int(math.floor((x[i, d] - lo[d]) / size[d]))
+            if periodic and d < 2:
+                c = c % nc[d]
+            elif c < 0:
                 c = 0
             elif c >= nc[d]:
                 c = nc[d] - 1
@@ -133,7 +139,7 @@ def build_pairs(x, r, box, skin):
     """
     n = x.shape[0]
     periodic, lo, size, nc = _grid(x, r, box, skin)
-    cell = _cell_of(x, lo, size, nc)
+    cell = _cell_of(x, lo, size, nc, periodic)
     ncell = nc[0] * nc[1] * nc[2]
     flat = (cell[:, 0] * nc[1] + cell[:, 1]) * nc[2] + cell[:, 2]
     start = np.zeros(ncell + 1, dtype=np.int64)

@@ -74,6 +74,31 @@ def contacts(state: State) -> dict[str, np.ndarray]:
     }
 
 
+def elastic_energy(state: State) -> float:
+    """Energy stored in the normal springs, ``sum Fn^2 / (2 k)`` over spheres and walls (derived)."""
+    from ipsdem.params import KN, KWN
+
+    return float(np.sum(state.pfn**2) / (2.0 * state.par[KN])
+                 + np.sum(state.wfn**2) / (2.0 * state.par[KWN]))
+
+
+def contact_stress_measures(state: State) -> tuple[float, float]:
+    """``omega`` and the mean contact stress over the load-bearing sphere-sphere contacts.
+
+    ``omega = (1/Nc) sum Fn,z / A^2`` (physics.md section 4, recon) and
+    ``mean_contact_stress = (1/Nc) sum Fn,z / A``, with ``Fn,z`` the z component
+    (magnitude) of the normal force.  NaN when no contact carries load.
+    """
+    loaded = np.flatnonzero(state.pfn > 0.0)
+    if loaded.size == 0:
+        return float("nan"), float("nan")
+    d = _separation(state, state.pi[loaded], state.pj[loaded])
+    nz = np.abs(d[:, 2]) / np.sqrt(np.einsum("ij,ij->i", d, d))
+    fz = state.pfn[loaded] * nz
+    area = state.parea[loaded]
+    return float(np.mean(fz / area**2)), float(np.mean(fz / area))
+
+
 def wall_stress(state: State) -> float:
     """Axial stress on the top plane: sum of its normal contact forces over its area."""
     return float(state.box[SIGMA_TOP])

@@ -54,7 +54,9 @@ VMAX = 10  # servo speed limit [m/s]
 AREA = 11  # area of the top plane [m^2]
 SIGMA_TOP = 12  # axial stress measured on the top plane at the last step [Pa]
 SIGMA_BOT = 13  # axial stress measured on the bottom plane at the last step [Pa]
-NBOX = 14
+VFF = 14  # servo: integral (feed-forward) part of the top plane's velocity [m/s]
+INTEGRAL_STEPS = 15  # servo: steps of the integral's time constant; 0 for none
+NBOX = 16
 
 LATERAL_PERIODIC = 0
 LATERAL_CYLINDER = 1

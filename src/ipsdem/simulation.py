@@ -20,7 +20,8 @@ from ipsdem import observables as obs
 from ipsdem import params as P
 from ipsdem.config import Config, ConfigError, CylinderDomain, LatticeSample, Phase, check_geometry
 from ipsdem.engine import INFO_SERVO_ERR
-from ipsdem.io.results import ResultsWriter
+from ipsdem.io.results import TIMESERIES, ResultsWriter
+from ipsdem.scaling import Scaling
 from ipsdem.sample import make_sample
 from ipsdem.space import top_area
 from ipsdem.state import State, sphere_mass
@@ -37,9 +38,10 @@ class Derived:
     r_mean: float
     gain: float
     k_max: float
+    integral_steps: int
 
     @staticmethod
-    def from_config(cfg: Config, r: np.ndarray) -> "Derived":
+    def from_config(cfg: Config, r: np.ndarray, height: float) -> "Derived":
         mat, walls = cfg.material, cfg.walls
         ks = mat.shear_stiffness or mat.normal_stiffness
         kws = walls.shear_stiffness or walls.stiffness
@@ -53,8 +55,15 @@ class Derived:
         # servo gain (derived): the wall closes the fraction alpha of the force
         # error of one contact, (2 r_mean)^2 * d_sigma, per step against k_wall
         gain = cfg.servo.gain_factor * (2.0 * r_mean) ** 2 / (walls.stiffness * dt)
+        # integral time constant (derived): the proportional loop's own time,
+        # about (layers of grains) / alpha steps
+        if cfg.servo.integral_steps is not None:
+            integral = cfg.servo.integral_steps
+        else:
+            layers = max(1.0, height / (2.0 * r_mean))
+            integral = int(round(layers / cfg.servo.gain_factor))
         return Derived(dt=dt, t_c=t_c, skin=skin, r_min=r_min, r_mean=r_mean, gain=gain,
-                       k_max=k_max)
+                       k_max=k_max, integral_steps=integral)
 
 
 def build_box(cfg: Config, x: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -117,9 +126,9 @@ class Simulation:
         if cfg.run.threads:
             numba.set_num_threads(min(cfg.run.threads, numba.config.NUMBA_NUM_THREADS))
         x, r = make_sample(cfg.sample, centred=isinstance(cfg.domain, CylinderDomain))
-        self.derived = d = Derived.from_config(cfg, r)
-        check_geometry(cfg, float(r.max()), d.skin)
         box = build_box(cfg, x, r)
+        self.derived = d = Derived.from_config(cfg, r, float(box[P.ZTOP] - box[P.ZBOT]))
+        check_geometry(cfg, float(r.max()), d.skin)
         par = P.empty_par()
         mat, walls = cfg.material, cfg.walls
         par[P.KN] = mat.normal_stiffness
@@ -136,6 +145,7 @@ class Simulation:
         self.h0 = obs.height(self.state)
         self.phase_names = [p.name or f"{k}:{p.kind}" for k, p in enumerate(cfg.phase)]
         self._last = None  # (time, strain) of the last sample
+        self.scaling = Scaling(cfg, d, self.state)
 
     # -- phases --------------------------------------------------------------
     def apply_phase(self, phase: Phase) -> None:
@@ -147,16 +157,22 @@ class Simulation:
         st.par[P.DAMPING] = phase.damping
         box = st.box
         if phase.kind in ("load", "hold"):
+            if int(box[P.TOP_MODE]) != P.TOP_SERVO:
+                box[P.VFF] = 0.0
             box[P.TOP_MODE] = P.TOP_SERVO
             box[P.SIGMA_TARGET] = phase.stress
             box[P.GAIN] = d.gain
             box[P.VMAX] = cfg.servo.max_speed or self.default_max_speed(phase.stress)
+            # the integral part tracks creep; loading stays purely proportional
+            box[P.INTEGRAL_STEPS] = d.integral_steps if phase.kind == "hold" else 0.0
         elif phase.kind == "move":
             box[P.TOP_MODE] = P.TOP_VELOCITY
             box[P.VTOP] = phase.velocity
         else:
             box[P.TOP_MODE] = P.TOP_FIXED
             box[P.VTOP] = 0.0
+        st.evaluate()
+        self.scaling.start_phase(phase, obs.wall_stress(st))
 
     def default_max_speed(self, stress: float) -> float:
         """Servo speed limit (derived): the wall speed ``v`` whose impact overlap
@@ -173,7 +189,10 @@ class Simulation:
         else:
             rate = (strain - self._last[1]) / (st.time - self._last[0])
         self._last = (st.time, strain)
-        return {
+        omega, mean_stress = obs.contact_stress_measures(st)
+        return self.scaling.columns(rate) | {
+            "omega": omega,
+            "mean_contact_stress": mean_stress,
             "time": st.time,
             "step": st.step,
             "porosity": obs.porosity(st),
@@ -195,7 +214,8 @@ class Simulation:
     # -- the run -------------------------------------------------------------
     def run(self, results: str | Path | None = None, progress: bool = True) -> Summary:
         """Run every phase in order; write results to ``results`` if given."""
-        writer = (ResultsWriter(results, self.cfg.to_toml(), self.phase_names)
+        writer = (ResultsWriter(results, self.cfg.to_toml(), self.phase_names,
+                                TIMESERIES + self.scaling.names)
                   if results is not None else None)
         start = wallclock.perf_counter()
         status = "complete"
@@ -222,6 +242,8 @@ class Simulation:
             return True
         if u.time is not None and steps * st.par[P.DT] >= u.time * (1 - 1e-12):
             return True
+        if u.time_star is not None and self.scaling.phase_time_star >= u.time_star:
+            return True
         if u.strain is not None and abs(h_start - obs.height(st)) / h_start >= u.strain:
             return True
         if u.porosity is not None and obs.porosity(st) <= u.porosity:
@@ -233,7 +255,6 @@ class Simulation:
     def run_phase(self, k: int, phase: Phase, writer: ResultsWriter | None, progress: bool):
         st, out = self.state, self.cfg.output
         self.apply_phase(phase)
-        st.evaluate()
         dt = st.par[P.DT]
         t0 = st.time
         h_start = obs.height(st)
@@ -258,6 +279,7 @@ class Simulation:
                 st.advance(n)
                 steps += n
                 st.time = t0 + steps * dt
+                self.scaling.after_chunk(n)
                 if writer is not None:
                     if st.step % out.sample_every == 0:
                         writer.append(self.record(k))

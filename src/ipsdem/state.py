@@ -16,7 +16,7 @@ import numpy as np
 
 from ipsdem import engine
 from ipsdem.neighbors import build_pairs, carry_history
-from ipsdem.params import NWALL, SKIN
+from ipsdem.params import LATERAL, LATERAL_PERIODIC, LX, LY, NWALL, SKIN
 
 
 class BlowUpError(RuntimeError):
@@ -62,6 +62,7 @@ class State:
     hd: np.ndarray = None
     pF: np.ndarray = None
     pC: np.ndarray = None
+    pl: np.ndarray = None
     pfn: np.ndarray = None
     parea: np.ndarray = None
     # wall-contact history, one slot per wall
@@ -76,7 +77,11 @@ class State:
     @classmethod
     def create(cls, x, r, density, par, box, v=None, w=None) -> "State":
         """A state at rest (unless ``v``, ``w`` given) with no contact history."""
-        x = np.ascontiguousarray(x, dtype=np.float64)
+        x = np.array(x, dtype=np.float64)
+        box = np.array(box, dtype=np.float64)
+        if int(box[LATERAL]) == LATERAL_PERIODIC:  # every periodic image is the same sphere
+            x[:, 0] %= box[LX]
+            x[:, 1] %= box[LY]
         r = np.ascontiguousarray(r, dtype=np.float64)
         n = len(r)
         m = sphere_mass(r, density)
@@ -125,17 +130,22 @@ class State:
         npair = len(pi)
         self.pF = np.zeros((npair, 3))
         self.pC = np.zeros((npair, 3))
+        self.pl = np.zeros((npair, 2))
         self.pfn = np.zeros(npair)
         self.parea = np.zeros(npair)
         self.disp = np.zeros((self.n, 3))
         self.rebuilds += 1
 
     def evaluate(self) -> None:
-        """Forces, torques and wall stresses of the current state (history untouched)."""
-        engine.evaluate_forces(
+        """Forces, torques and wall stresses of the current state.
+
+        Nothing advances: tangential springs are only rotated into the current
+        tangent plane and capped by the slider, as the next step would do.
+        """
+        engine.kernels(self.n)[1](
             self.x, self.v, self.w, self.f, self.t, self.r, self.m,
             self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_idx,
-            self.hs, self.hd, self.pF, self.pC, self.pfn, self.parea,
+            self.hs, self.hd, self.pF, self.pC, self.pl, self.pfn, self.parea,
             self.ws, self.wd, self.wfn, self.par, self.box,
         )
 
@@ -147,13 +157,14 @@ class State:
         """
         done = 0
         info = self.info
+        advance = engine.kernels(self.n)[0]
         while done < nsteps:
             info[engine.INFO_REBUILD] = 0.0
-            k = engine.advance(
+            k = advance(
                 nsteps - done, self.x, self.v, self.w, self.f, self.t, self.disp,
                 self.r, self.m, self.inv_m, self.inv_i,
                 self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_idx,
-                self.hs, self.hd, self.pF, self.pC, self.pfn, self.parea,
+                self.hs, self.hd, self.pF, self.pC, self.pl, self.pfn, self.parea,
                 self.ws, self.wd, self.wfn, self.par, self.box, info,
             )
             done += k

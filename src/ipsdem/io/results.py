@@ -33,8 +33,12 @@ TIMESERIES = (
     "wall_stress",  # axial stress on the top plane [Pa]
     "coordination",  # 2 Nc / N [-]
     "kinetic_energy",  # [J]
+    "omega",  # mean Fn,z / A^2 over load-bearing contacts [Pa/m^2]
+    "mean_contact_stress",  # mean Fn,z / A over load-bearing contacts [Pa]
     "phase",  # index into the phase_names attribute
 )
+# added by ipsdem.scaling: time_star, axial_strain_rate_star, z_model
+# (and time_real, axial_strain_rate_real when [pressure_solution.real] is given)
 
 SNAPSHOT_PARTICLES = ("position", "radius", "velocity")
 SNAPSHOT_CONTACTS = ("i", "j", "normal_force", "tangential_force", "overlap",

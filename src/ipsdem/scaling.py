@@ -1,0 +1,163 @@
+"""The model's pressure-solution constant Z, its dimensionless and real clocks,
+and the adaptive choice of Z (quasi-static acceleration).
+
+Results are compared in dimensionless units (physics.md section 3)::
+
+    t* = integral of Z sigma / r_min^n dt,     rate* = rate r_min^n / (Z sigma)
+
+with ``n = 3`` for the diffusion law and ``n = 1`` for the interface law,
+``sigma`` the applied axial stress (the servo's set point, or the stress when
+the walls were fixed) and ``Z`` the model's constant, which may change during
+a run.  The clocks only run while pressure solution is on.  A run stands for
+real time through ``dt_real = dt * (Z / r_min^n) / (Z_real / r_real^n)``.
+
+Adaptive scaling (beyond the paper) sets, every ``check_every`` steps::
+
+    Z = min(Z_I, Z_growth, z_max),  changed by at most a factor max_change,
+
+over the *strong* contacts (normal force at least the mean, the network that
+carries the load):
+
+* ``Z_I = I_target sqrt(sigma / rho) / <q>`` holds the inertial number of the
+  contacts' approach, ``I = <V_ps> sqrt(rho / sigma)``, at its target; since
+  ``V_ps = Z q`` with ``q = C Fn / A^2`` (diffusion) or ``C Fn / A``
+  (interface), this is exact for the current state (derived);
+* ``Z_growth = f min(A^2) / (C k dt)`` (diffusion) or ``f min(A) / (C k dt)``
+  (interface) keeps the growth of the dissolved overlap per step,
+  ``V_ps dt``, below the fraction ``f`` of the elastic overlap ``Fn / k``
+  (derived).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ipsdem import params as P
+from ipsdem.config import Config, Phase
+from ipsdem.kinetics import length_exponent
+
+LAW_CODES = {"off": P.PS_OFF, "diffusion": P.PS_DIFFUSION, "interface": P.PS_INTERFACE}
+
+
+class Scaling:
+    """Owns ``par[PS_*]`` of a state and the clocks of pressure solution."""
+
+    def __init__(self, cfg: Config, derived, state):
+        ps = cfg.pressure_solution
+        self.cfg = ps
+        self.state = state
+        self.law = ps.law
+        self.code = LAW_CODES[ps.law]
+        self.c = ps.c if ps.law != "off" else 0.0
+        self.exponent = length_exponent(ps.law)
+        self.r_min = derived.r_min
+        self.dt = derived.dt
+        self.density = cfg.material.density
+        self.kn = cfg.material.normal_stiffness
+        self.real = ps.real
+        self.z_real = ps.real.real_z() if ps.real is not None else None
+        if ps.z is not None:
+            self.z = ps.z
+        elif ps.real is not None:
+            # model Z with the same Z / r_min^n as the real material: model time = real time
+            self.z = self.z_real * (self.r_min / ps.real.radius) ** self.exponent
+        else:
+            self.z = None  # adaptive, chosen when pressure solution starts
+        state.par[P.PS_C] = self.c
+        state.par[P.PS_WALLS] = 1.0 if ps.walls else 0.0
+        state.par[P.PS_LAW] = P.PS_OFF
+        self.active = False
+        self.sigma_ref = float("nan")
+        self.time_star = 0.0
+        self.time_real = 0.0
+        self.phase_time_star = 0.0
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        base = ("time_star", "axial_strain_rate_star", "z_model")
+        return base + (("time_real", "axial_strain_rate_real") if self.real else ())
+
+    @property
+    def adaptive(self) -> bool:
+        return self.cfg.scaling == "adaptive"
+
+    def start_phase(self, phase: Phase, wall_stress: float) -> None:
+        self.active = phase.pressure_solution
+        self.phase_time_star = 0.0
+        self.sigma_ref = phase.stress if phase.stress is not None else wall_stress
+        st = self.state
+        if not self.active:
+            st.par[P.PS_LAW] = P.PS_OFF
+            return
+        st.par[P.PS_LAW] = self.code
+        if self.z is None:
+            self.z = self.adaptive_target()
+        elif self.adaptive:
+            self.z = self.adaptive_update(self.z)
+        st.par[P.PS_Z] = self.z
+
+    # -- clocks --------------------------------------------------------------
+    def after_chunk(self, nsteps: int) -> None:
+        if not self.active:
+            return
+        step_time = nsteps * self.dt
+        dts = step_time * self.z * self.sigma_ref / self.r_min**self.exponent
+        self.time_star += dts
+        self.phase_time_star += dts
+        if self.real is not None:
+            self.time_real += step_time * self.model_to_real_time()
+        if self.adaptive:
+            self.z = self.adaptive_update(self.z)
+            self.state.par[P.PS_Z] = self.z
+
+    def model_to_real_time(self) -> float:
+        """Real seconds per model second: ``(Z / r_min^n) / (Z_real / r_real^n)``."""
+        n = self.exponent
+        return (self.z / self.r_min**n) / (self.z_real / self.real.radius**n)
+
+    def columns(self, rate: float) -> dict:
+        on = self.active and self.z is not None and self.sigma_ref > 0
+        rate_star = (rate * self.r_min**self.exponent / (self.z * self.sigma_ref)
+                     if on else float("nan"))
+        out = {
+            "time_star": self.time_star,
+            "axial_strain_rate_star": rate_star,
+            "z_model": self.z if on else 0.0,
+        }
+        if self.real is not None:
+            out["time_real"] = self.time_real
+            out["axial_strain_rate_real"] = (rate / self.model_to_real_time() if on
+                                             else float("nan"))
+        return out
+
+    # -- adaptive Z ------------------------------------------------------------
+    def adaptive_target(self) -> float:
+        """The bound ``min(Z_I, Z_growth, z_max)`` for the current state."""
+        a = self.cfg.adaptive
+        st = self.state
+        loaded = st.pfn > 0.0
+        if not np.any(loaded):
+            return self.z if self.z is not None else (a.z_min or 0.0)
+        fn = st.pfn[loaded]
+        area = st.parea[loaded]
+        strong = fn >= fn.mean()
+        fn, area = fn[strong], area[strong]
+        if self.law == "diffusion":
+            q = self.c * fn / area**2
+            z_growth = a.max_growth * float(np.min(area**2)) / (self.c * self.kn * self.dt)
+        else:
+            q = self.c * fn / area
+            z_growth = a.max_growth * float(np.min(area)) / (self.c * self.kn * self.dt)
+        z_inertial = a.inertial_number * math.sqrt(self.sigma_ref / self.density) / float(q.mean())
+        target = min(z_inertial, z_growth)
+        if a.z_max is not None:
+            target = min(target, a.z_max)
+        if a.z_min is not None:
+            target = max(target, a.z_min)
+        return target
+
+    def adaptive_update(self, z: float) -> float:
+        k = self.cfg.adaptive.max_change
+        return float(min(max(self.adaptive_target(), z / k), z * k))

@@ -1,0 +1,434 @@
+"""Physics of the compiled time-step loop checked against exact results.
+
+Every test states its tolerance next to the assertion.  Units are SI; the
+reference sphere has radius 1 m, density 2100 kg/m^3 and stiffness
+2.65e9 N/m, so ``t_c = sqrt(m/k)`` is about 1.8 ms.
+
+Tests that advance one step at a time run numba on one thread: on small
+systems the cost of waking worker threads for every call dominates (and is
+erratic on a loaded machine), and the result does not depend on the thread
+count (checked separately by :func:`test_bitwise_reproducible_across_thread_counts`,
+which forces the parallel kernel).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import pytest
+
+from ipsdem import engine
+from ipsdem import params as P
+from ipsdem.state import State, sphere_inertia, sphere_mass
+
+K = 2.65e9  # stiffness used for every contact [N/m]
+RHO = 2100.0  # density [kg/m^3]
+
+
+# --------------------------------------------------------------------------- helpers
+def make_par(*, mu=0.0, muw=0.0, gravity=0.0, damping=0.0, dt=None, dt_factor=50.0,
+             r_ref=1.0, skin=0.2):
+    """Packed parameters; ``dt = sqrt(m_ref/k) / dt_factor`` unless ``dt`` given."""
+    par = P.empty_par()
+    par[P.KN] = K
+    par[P.KS] = K
+    par[P.MU] = mu
+    par[P.KWN] = K
+    par[P.KWS] = K
+    par[P.MUW] = muw
+    par[P.GRAVITY] = gravity
+    par[P.DAMPING] = damping
+    m_ref = sphere_mass(np.array(r_ref), RHO)
+    par[P.DT] = math.sqrt(m_ref / K) / dt_factor if dt is None else dt
+    par[P.SKIN] = skin
+    par[P.MAX_SPEED] = 1e3
+    par[P.MAX_OVERLAP] = 0.5
+    return par
+
+
+def make_box(*, lx=20.0, ly=20.0, zbot=-1e3, ztop=1e3, lateral=P.LATERAL_PERIODIC, rcyl=0.0):
+    box = P.empty_box()
+    box[P.LATERAL] = lateral
+    box[P.LX] = lx
+    box[P.LY] = ly
+    box[P.RCYL] = rcyl
+    box[P.ZBOT] = zbot
+    box[P.ZTOP] = ztop
+    box[P.TOP_MODE] = P.TOP_FIXED
+    box[P.AREA] = lx * ly if lateral == P.LATERAL_PERIODIC else math.pi * rcyl**2
+    return box
+
+
+@pytest.fixture
+def one_thread():
+    old = numba.get_num_threads()
+    numba.set_num_threads(1)
+    yield
+    numba.set_num_threads(old)
+
+
+def random_gas(seed, n=80, lx=12.0, ly=12.0, h=12.0, rmin=0.8, rmax=1.2, speed=20.0,
+               spin=0.0, cylinder=False):
+    """Non-overlapping spheres in ``[0,lx) x [0,ly) x [r, h-r]`` (periodic in x, y).
+
+    With ``cylinder`` the centres lie in the disc of radius ``lx/2 - r``
+    about the z axis instead (no periodicity).
+    """
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(rmin, rmax, n)
+    x = np.empty((n, 3))
+    placed = 0
+    while placed < n:
+        ri = r[placed]
+        if cylinder:
+            rad = (0.5 * lx - ri) * math.sqrt(rng.uniform())
+            ang = rng.uniform(0, 2 * math.pi)
+            p = np.array([rad * math.cos(ang), rad * math.sin(ang), rng.uniform(ri, h - ri)])
+        else:
+            p = np.array([rng.uniform(0, lx), rng.uniform(0, ly), rng.uniform(ri, h - ri)])
+        d = x[:placed] - p
+        if not cylinder:
+            d[:, 0] -= lx * np.floor(d[:, 0] / lx + 0.5)
+            d[:, 1] -= ly * np.floor(d[:, 1] / ly + 0.5)
+        if np.all((d**2).sum(1) >= (r[:placed] + ri) ** 2):
+            x[placed] = p
+            placed += 1
+    v = rng.normal(0.0, speed, (n, 3))
+    w = rng.normal(0.0, spin, (n, 3))
+    return x, r, v, w
+
+
+def pair_overlaps(x, r, box):
+    """Overlap ``r_i + r_j - |x_i - x_j|`` (minimum image) of every pair i < j, clipped at 0."""
+    d = x[:, None, :] - x[None, :, :]
+    if int(box[P.LATERAL]) == P.LATERAL_PERIODIC:
+        for axis, length in ((0, box[P.LX]), (1, box[P.LY])):
+            d[..., axis] -= length * np.floor(d[..., axis] / length + 0.5)
+    dist = np.sqrt((d**2).sum(-1))
+    ov = r[:, None] + r[None, :] - dist
+    iu = np.triu_indices(len(r), 1)
+    return np.clip(ov[iu], 0.0, None)
+
+
+def total_energy(st):
+    """Kinetic (translation + rotation) plus elastic energy of pairs and planes."""
+    inertia = sphere_inertia(st.r, st.m)
+    kin = 0.5 * np.sum(st.m * np.sum(st.v**2, 1)) + 0.5 * np.sum(inertia * np.sum(st.w**2, 1))
+    el = 0.5 * st.par[P.KN] * np.sum(pair_overlaps(st.x, st.r, st.box) ** 2)
+    ob = np.clip(st.r - (st.x[:, 2] - st.box[P.ZBOT]), 0.0, None)
+    ot = np.clip(st.r - (st.box[P.ZTOP] - st.x[:, 2]), 0.0, None)
+    el += 0.5 * st.par[P.KWN] * (np.sum(ob**2) + np.sum(ot**2))
+    return kin + el
+
+
+def angular_momentum(st):
+    """``sum m x cross v + I w`` about the origin."""
+    inertia = sphere_inertia(st.r, st.m)
+    return (st.m[:, None] * np.cross(st.x, st.v)).sum(0) + (inertia[:, None] * st.w).sum(0)
+
+
+# --------------------------------------------------------------------------- collisions
+@pytest.mark.usefixtures("one_thread")
+@pytest.mark.parametrize("r2", [1.0, 0.6], ids=["equal", "unequal"])
+def test_head_on_collision(r2):
+    """Frictionless, undamped head-on collision of two spheres (linear spring).
+
+    Exact: contact lasts ``pi sqrt(m*/k)``, the maximum overlap is
+    ``v_rel sqrt(m*/k)``, the collision is perfectly elastic (restitution 1,
+    1-D elastic-collision final velocities), and nothing rotates.
+    """
+    r = np.array([1.0, r2])
+    m = sphere_mass(r, RHO)
+    mstar = m[0] * m[1] / (m[0] + m[1])
+    # dt = t_c / 100, t_c = sqrt(m/k) of the lighter sphere
+    par = make_par(dt_factor=100.0, r_ref=r.min())
+    dt = par[P.DT]
+    box = make_box()
+    v1, v2 = 1.0, -1.0
+    x = np.array([[5.0, 5.0, 0.0], [5.0 + r.sum() + 0.05, 5.0, 0.0]])
+    st = State.create(x, r, RHO, par, box, v=np.array([[v1, 0, 0], [v2, 0, 0]]))
+
+    in_contact = 0
+    max_overlap = 0.0
+    seen = False
+    for _ in range(20000):
+        st.advance(1)
+        ov = r.sum() - (st.x[1, 0] - st.x[0, 0])
+        if ov > 0.0:
+            seen = True
+            in_contact += 1
+            max_overlap = max(max_overlap, ov)
+        elif seen:
+            break
+    assert seen and ov <= 0.0, "the collision did not finish"
+
+    t_exact = math.pi * math.sqrt(mstar / K)
+    # tolerance: two time steps (the contact is resolved step by step)
+    assert abs(in_contact * dt - t_exact) <= 2 * dt, (in_contact * dt, t_exact, dt)
+
+    vrel = v1 - v2
+    # tolerance: 1e-3 relative (sampled maximum of a half sine over ~200 steps)
+    assert max_overlap == pytest.approx(vrel * math.sqrt(mstar / K), rel=1e-3)
+
+    e = -(st.v[0, 0] - st.v[1, 0]) / vrel
+    assert abs(e - 1.0) <= 1e-3, f"restitution {e} (tolerance 1e-3)"
+
+    v1f = ((m[0] - m[1]) * v1 + 2 * m[1] * v2) / (m[0] + m[1])
+    v2f = ((m[1] - m[0]) * v2 + 2 * m[0] * v1) / (m[0] + m[1])
+    # tolerance: 1e-3 of the approach speed
+    assert abs(st.v[0, 0] - v1f) <= 1e-3 * vrel
+    assert abs(st.v[1, 0] - v2f) <= 1e-3 * vrel
+    # head-on and frictionless: motion stays on the x axis, no spin (exact zeros)
+    assert np.all(st.v[:, 1:] == 0.0)
+    assert np.all(st.w == 0.0)
+
+
+# --------------------------------------------------------------------------- energy
+def _energy_error(dt_factor, duration, seed=0):
+    """Largest relative energy error of a frictionless gas over ``duration`` seconds."""
+    lx = h = 12.0
+    x, r, v, w = random_gas(seed, lx=lx, ly=lx, h=h, spin=5.0)
+    par = make_par(mu=0.0, muw=0.0, dt_factor=dt_factor, r_ref=0.8)
+    box = make_box(lx=lx, ly=lx, zbot=0.0, ztop=h)  # closed in z, periodic in x and y
+    st = State.create(x, r, RHO, par, box, v=v, w=w)
+    e0 = total_energy(st)
+    nsteps = int(round(duration / par[P.DT]))
+    err = 0.0
+    contacts = set()
+    wall_hits = 0
+    for _ in range(nsteps):
+        st.advance(1)
+        err = max(err, abs(total_energy(st) - e0) / e0)
+        contacts.update((st.pair_keys()[st.pfn > 0.0]).tolist())
+        wall_hits += int(np.count_nonzero(st.wfn[:, :2]))
+    return err, len(contacts), wall_hits
+
+
+@pytest.mark.usefixtures("one_thread")
+def test_energy_conserved_and_error_scales_as_dt_squared():
+    """Frictionless, undamped gas of 80 spheres: kinetic + elastic energy conserved.
+
+    Periodic in x and y, frictionless planes at the bottom and top.  Velocity
+    Verlet's energy error is O(dt^2): halving dt must cut it by at least 3x
+    (4x expected).
+    """
+    m_ref = sphere_mass(np.array(0.8), RHO)
+    duration = 3000 * math.sqrt(m_ref / K) / 50.0  # 3000 steps at dt = t_c/50
+    err50, npairs, wall_hits = _energy_error(50.0, duration)
+    err100, _, _ = _energy_error(100.0, duration)
+    # the run must contain many collisions (distinct contacting pairs) and wall hits
+    assert npairs >= 50, npairs
+    assert wall_hits > 0
+    # tolerance: 1e-3 relative at dt = t_c/50
+    assert err50 < 1e-3, err50
+    assert err100 < 1e-3, err100
+    # tolerance: dt^2 scaling, ratio at least 3 when dt is halved
+    assert err50 / err100 >= 3.0, (err50, err100)
+
+
+# --------------------------------------------------------------------------- momentum
+@pytest.mark.usefixtures("one_thread")
+def test_linear_momentum_conserved_with_friction():
+    """Periodic gas with friction (mu = 0.5), no walls touching, no gravity.
+
+    Pair forces are equal and opposite, so the total momentum is conserved to
+    round-off: tolerance 1e-12 of ``sum m |v|``.
+    """
+    x, r, v, w = random_gas(1, spin=10.0)
+    par = make_par(mu=0.5, dt_factor=50.0, r_ref=0.8)
+    box = make_box(lx=12.0, ly=12.0, zbot=-1e4, ztop=1e4)
+    st = State.create(x, r, RHO, par, box, v=v, w=w)
+    p0 = (st.m[:, None] * st.v).sum(0)
+    scale = np.sum(st.m * np.linalg.norm(st.v, axis=1))
+    w0 = st.w.copy()
+    sliding_or_sticking = 0
+    for _ in range(30):
+        st.advance(100)
+        sliding_or_sticking += int(np.count_nonzero(np.any(st.hs != 0.0, axis=1)))
+        p = (st.m[:, None] * st.v).sum(0)
+        assert np.all(np.abs(p - p0) <= 1e-12 * scale), (p - p0) / scale
+    # the tangential forces really acted
+    assert sliding_or_sticking > 0
+    assert np.max(np.abs(st.w - w0)) > 1.0
+    assert np.all(st.wfn == 0.0)
+
+
+# --------------------------------------------------------------------------- angular momentum
+def _oblique_pair(mu):
+    par = make_par(mu=mu, dt_factor=50.0, r_ref=0.7)
+    box = make_box(lx=100.0, ly=100.0, zbot=-1e3, ztop=1e3)  # no wall reached, no wrap
+    r = np.array([1.0, 0.7])
+    x = np.array([[50.0, 50.0, 3.0], [50.0 + 1.7 * 0.8 + 0.02, 50.0 + 1.7 * 0.6, 3.2]])
+    v = np.array([[1.0, 0.5, 0.0], [-3.0, 0.2, 0.3]])
+    w = np.array([[0.0, 0.0, 20.0], [5.0, -3.0, -10.0]])
+    return State.create(x, r, RHO, par, box, v=v, w=w)
+
+
+def _run_pair(st, nsteps=3000):
+    ls = [angular_momentum(st)]
+    contact_steps = 0
+    for _ in range(nsteps):
+        st.advance(1)
+        ls.append(angular_momentum(st))
+        contact_steps += int(np.any(st.pfn > 0.0))
+    return np.array(ls), contact_steps
+
+
+@pytest.mark.usefixtures("one_thread")
+def test_angular_momentum_conserved_frictionless():
+    """Oblique collision of spinning spheres, mu = 0: central forces, L conserved.
+
+    Tolerance 1e-12 of ``|L|`` about the origin (velocity Verlet conserves L
+    exactly for central forces, up to round-off).
+    """
+    st = _oblique_pair(0.0)
+    ls, contact_steps = _run_pair(st)
+    assert contact_steps > 20
+    scale = np.linalg.norm(ls[0])
+    assert np.max(np.abs(ls - ls[0])) <= 1e-12 * scale
+
+
+@pytest.mark.usefixtures("one_thread")
+def test_angular_momentum_conserved_with_friction():
+    """Two spheres in sliding contact in free space conserve L to 1e-10 of ``|L|``.
+
+    Both spheres act at the one contact point (branch lengths summing to the
+    centre distance), so the contact exerts no net couple.
+    """
+    st = _oblique_pair(0.5)
+    ls, contact_steps = _run_pair(st)
+    assert np.max(np.abs(st.w[:, :2])) > 0.1  # the sliding contact did spin the spheres up
+    assert contact_steps > 20
+    scale = np.linalg.norm(ls[0])
+    assert np.max(np.abs(ls - ls[0])) <= 1e-10 * scale
+
+
+# --------------------------------------------------------------------------- wall friction
+def _sphere_on_plane(v0, w0y, muw, g=9.81, r=1.0):
+    """A sphere resting on the bottom plane at its static overlap ``m g / k``."""
+    m = float(sphere_mass(np.array(r), RHO))
+    par = make_par(mu=0.5, muw=muw, gravity=g, dt_factor=50.0, r_ref=r)
+    box = make_box(zbot=0.0, ztop=100.0)
+    x = np.array([[5.0, 5.0, r - m * g / K]])
+    return State.create(x, np.array([r]), RHO, par, box,
+                        v=np.array([[v0, 0.0, 0.0]]), w=np.array([[0.0, w0y, 0.0]]))
+
+
+@pytest.mark.usefixtures("one_thread")
+@pytest.mark.parametrize("spin", [0.0, -0.5], ids=["no-spin", "backspin"])
+def test_sliding_sphere_ends_rolling(spin):
+    """Sphere launched along x on the frictional plane (mu_w = 0.5, g, no damping).
+
+    While it slides, Coulomb friction is exactly ``mu_w Fn`` (tolerance 1e-6
+    relative) and the centre decelerates at ``mu_w g`` (tolerance 1e-3 of v0).
+    Angular momentum about the contact line is conserved, so it ends rolling
+    without slipping at ``v = (5 v0 + 2 r w0) / 7`` -- ``5/7 v0`` without
+    initial spin (tolerance 1%), after ``t_s = 2 (v0 - r w0) / (7 mu_w g)``.
+    """
+    v0, r, muw, g = 2.0, 1.0, 0.5, 9.81
+    w0 = spin * v0 / r
+    st = _sphere_on_plane(v0, w0, muw, g, r)
+    m = st.m[0]
+    assert st.wfn[0, P.WALL_BOTTOM] == pytest.approx(m * g, rel=1e-12)  # starts in equilibrium
+    dt = st.par[P.DT]
+    t_slide = 2.0 * (v0 - r * w0) / (7.0 * muw * g)
+    v_roll = (5.0 * v0 + 2.0 * r * w0) / 7.0
+    nsteps = int(1.5 * t_slide / dt)
+    t = np.arange(1, nsteps + 1) * dt
+    vx = np.empty(nsteps)
+    slip = np.empty(nsteps)
+    ft_f = np.empty(nsteps)
+    ft_hist = np.empty(nsteps)
+    fn = np.empty(nsteps)
+    fz = np.empty(nsteps)
+    for s in range(nsteps):
+        st.advance(1)
+        vx[s] = st.v[0, 0]
+        slip[s] = st.v[0, 0] - r * st.w[0, 1]
+        fn[s] = st.wfn[0, P.WALL_BOTTOM]
+        ft_f[s] = math.hypot(st.f[0, 0], st.f[0, 1])  # only the wall acts tangentially
+        ft_hist[s] = st.par[P.KWS] * np.linalg.norm(st.ws[0, P.WALL_BOTTOM])
+        fz[s] = st.f[0, 2]
+    sliding = t < 0.95 * t_slide
+    rolling = t > 1.05 * t_slide
+    # Coulomb slider: |Ft| = mu_w Fn while sliding, tolerance 1e-6 relative
+    assert np.max(np.abs(ft_f[sliding] / (muw * fn[sliding]) - 1.0)) < 1e-6
+    assert np.max(np.abs(ft_hist[sliding] / (muw * fn[sliding]) - 1.0)) < 1e-6
+    # the sphere stays in vertical equilibrium: |Fz| below 1e-9 m g
+    assert np.max(np.abs(fz)) < 1e-9 * m * g
+    # deceleration mu_w g while sliding, tolerance 1e-3 of v0
+    assert np.max(np.abs(vx[sliding] - (v0 - muw * g * t[sliding]))) < 1e-3 * v0
+    # ends rolling at (5 v0 + 2 r w0) / 7, tolerance 1% (the tangential spring
+    # leaves an oscillation of about 0.3% of v)
+    assert np.max(np.abs(vx[rolling] / v_roll - 1.0)) < 0.01, (vx[rolling].min(), vx[rolling].max(), v_roll)
+    # ... without slipping: slip velocity within 2% of v0, friction within the cone
+    assert np.max(np.abs(slip[rolling])) < 0.02 * v0
+    assert np.all(ft_f[rolling] <= muw * fn[rolling] * (1 + 1e-9))
+    # rolling started near t_s: slip crossed zero within 5% of t_s
+    first_zero = t[np.argmax(slip <= 0.0)]
+    assert first_zero == pytest.approx(t_slide, rel=0.05)
+
+
+@pytest.mark.usefixtures("one_thread")
+def test_rolling_sphere_keeps_rolling():
+    """Stick case: a sphere already rolling without slip on the plane.
+
+    The contact point lies on the plane, at the branch length ``h = r - m g / k``
+    below the centre, so rolling without slip is ``w = v0 / h``.  No slip, so
+    the wall's tangential spring stays (essentially) unloaded: the speed is
+    constant to 1e-9 relative and friction stays inside the cone.
+    """
+    v0, r, muw, g = 0.7, 1.3, 0.5, 9.81
+    h = r - float(sphere_mass(np.array(r), RHO)) * g / K
+    st = _sphere_on_plane(v0, v0 / h, muw, g, r)
+    for _ in range(20):
+        st.advance(100)
+        assert abs(st.v[0, 0] / v0 - 1.0) < 1e-9
+        assert abs(st.w[0, 1] * h / v0 - 1.0) < 1e-9
+        assert math.hypot(st.f[0, 0], st.f[0, 1]) < 1e-6 * muw * st.wfn[0, P.WALL_BOTTOM]
+
+
+# --------------------------------------------------------------------------- reproducibility
+def _busy_state(cylinder):
+    """80 spheres with friction, gravity, damping, walls, rotation; rebuilds happen."""
+    if cylinder:
+        x, r, v, w = random_gas(3, lx=14.0, h=12.0, spin=10.0, cylinder=True)
+        box = make_box(lateral=P.LATERAL_CYLINDER, rcyl=7.0, zbot=0.0, ztop=12.0)
+    else:
+        x, r, v, w = random_gas(2, spin=10.0)
+        box = make_box(lx=12.0, ly=12.0, zbot=0.0, ztop=12.0)
+    par = make_par(mu=0.5, muw=0.3, gravity=9.81, damping=0.05, dt_factor=50.0, r_ref=0.8)
+    return State.create(x, r, RHO, par, box, v=v, w=w)
+
+
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
+@pytest.mark.parametrize("cylinder", [False, True], ids=["periodic", "cylinder"])
+def test_bitwise_reproducible_across_thread_counts(cylinder, monkeypatch):
+    """The same run on 1 and on 2 threads gives identical arrays (np.array_equal, exact).
+
+    The engine may pick a serial kernel for small systems
+    (``engine.PARALLEL_MIN_PARTICLES``); the threshold is lowered so that the
+    2-thread run really goes through the parallel loop, and is compared with
+    the 1-thread (serial) run.
+    """
+    monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES", 0, raising=False)
+    old = numba.get_num_threads()
+    results = []
+    try:
+        for nthreads in (1, 2):
+            numba.set_num_threads(nthreads)
+            if hasattr(engine, "kernels") and nthreads > 1:
+                assert engine.kernels(80)[0] is engine.advance_parallel
+            st = _busy_state(cylinder)
+            st.advance(800)
+            results.append(st)
+    finally:
+        numba.set_num_threads(old)
+    a, b = results
+    assert a.rebuilds > 1  # the neighbour list was rebuilt along the way
+    assert a.step == b.step and a.rebuilds == b.rebuilds
+    for name in ("x", "v", "w", "f", "t", "disp", "pi", "pj", "row_ptr", "col_ptr", "col_idx",
+                 "hs", "hd", "pF", "pC", "pfn", "parea", "ws", "wd", "wfn", "box"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name

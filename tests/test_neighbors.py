@@ -1,0 +1,236 @@
+"""Neighbour list: the cell list against brute force, its index structure, history carry-over."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from ipsdem import params as P
+from ipsdem.neighbors import brute_force_pairs, build_pairs, carry_history
+
+SETTINGS = settings(max_examples=50, deadline=None,
+                    suppress_health_check=[HealthCheck.too_slow])
+
+
+def pair_set(pi, pj):
+    return set(zip(np.asarray(pi).tolist(), np.asarray(pj).tolist()))
+
+
+def check_structure(n, pi, pj, row_ptr, col_ptr, col_idx):
+    """Half list sorted by key, CSR rows by first member, transposed index by second."""
+    npair = len(pi)
+    for a in (pi, pj, row_ptr, col_ptr, col_idx):
+        assert a.dtype == np.int64
+    assert len(pj) == npair and len(col_idx) == npair
+    assert len(row_ptr) == n + 1 and len(col_ptr) == n + 1
+    if npair:
+        assert np.all(pi < pj)
+        assert pi.min() >= 0 and pj.max() < n
+        keys = pi * n + pj
+        assert np.all(np.diff(keys) > 0), "keys i*N+j must be strictly increasing"
+    # rows: pairs row_ptr[i]:row_ptr[i+1] are exactly those with pi == i
+    assert row_ptr[0] == 0 and row_ptr[-1] == npair
+    assert np.all(np.diff(row_ptr) >= 0)
+    assert np.array_equal(np.diff(row_ptr), np.bincount(pi, minlength=n))
+    for i in range(n):
+        assert np.all(pi[row_ptr[i]:row_ptr[i + 1]] == i)
+    # columns: col_idx[col_ptr[j]:col_ptr[j+1]] lists the pairs with pj == j, ascending
+    assert col_ptr[0] == 0 and col_ptr[-1] == npair
+    assert np.all(np.diff(col_ptr) >= 0)
+    for j in range(n):
+        assert np.array_equal(col_idx[col_ptr[j]:col_ptr[j + 1]], np.nonzero(pj == j)[0])
+    assert np.array_equal(np.sort(col_idx), np.arange(npair))
+
+
+@st.composite
+def periodic_configs(draw):
+    """Polydisperse spheres (radii in [1, rmax], rmax <= 4) in a periodic box.
+
+    Box lengths are at least twice the largest cut-off ``2 rmax + skin``, so
+    the minimum image is unique.  Positions lie in ``[0, L)``; some are put on
+    the box faces (0 and the largest float below L), some duplicated.  The z
+    extent is arbitrary (flat to tall).
+    """
+    n = draw(st.integers(1, 200))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rmax = draw(st.floats(1.0, 4.0))
+    skin = draw(st.sampled_from([0.0, 0.05, 0.3, 1.0, 2.5]))
+    fx = draw(st.floats(1.0, 3.0))
+    fy = draw(st.floats(1.0, 3.0))
+    z0 = draw(st.floats(-1e3, 1e3))
+    height = draw(st.sampled_from([0.0, 1.0, 10.0, 40.0, 300.0]))
+    n_edge = draw(st.integers(0, 5))
+    n_dup = draw(st.integers(0, 3))
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(1.0, rmax, n)
+    cut = 2.0 * r.max() + skin
+    lx = 2.0 * cut * fx
+    ly = 2.0 * cut * fy
+    x = np.column_stack([rng.uniform(0, lx, n), rng.uniform(0, ly, n),
+                         z0 + rng.uniform(0, height, n)])
+    for _ in range(n_edge):
+        i = rng.integers(n)
+        axis = rng.integers(2)
+        length = (lx, ly)[axis]
+        x[i, axis] = 0.0 if rng.uniform() < 0.5 else np.nextafter(length, 0.0)
+    for _ in range(n_dup):
+        if n > 1:
+            i, j = rng.choice(n, 2, replace=False)
+            x[j] = x[i]
+    box = P.empty_box()
+    box[P.LATERAL] = P.LATERAL_PERIODIC
+    box[P.LX] = lx
+    box[P.LY] = ly
+    box[P.RCYL] = 0.0
+    return x, r, box, skin
+
+
+@st.composite
+def cylinder_configs(draw):
+    """Polydisperse spheres with centres inside a vertical cylinder about the z axis."""
+    n = draw(st.integers(1, 200))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rmax = draw(st.floats(1.0, 4.0))
+    skin = draw(st.sampled_from([0.0, 0.05, 0.3, 1.0]))
+    fr = draw(st.floats(0.1, 4.0))
+    z0 = draw(st.floats(-1e3, 1e3))
+    height = draw(st.sampled_from([0.0, 5.0, 30.0, 200.0]))
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(1.0, rmax, n)
+    rcyl = fr * (2.0 * r.max() + skin)  # from a single column of cells to several
+    rad = rcyl * np.sqrt(rng.uniform(0, 1, n))
+    ang = rng.uniform(0, 2 * math.pi, n)
+    x = np.column_stack([rad * np.cos(ang), rad * np.sin(ang), z0 + rng.uniform(0, height, n)])
+    box = P.empty_box()
+    box[P.LATERAL] = P.LATERAL_CYLINDER
+    box[P.RCYL] = rcyl
+    box[P.LX] = 1.0  # must be ignored: no periodicity with the cylinder
+    box[P.LY] = 1.0
+    return x, r, box, skin
+
+
+@SETTINGS
+@given(periodic_configs())
+def test_periodic_pairs_match_brute_force(cfg):
+    x, r, box, skin = cfg
+    pi, pj, row_ptr, col_ptr, col_idx = build_pairs(x, r, box, skin)
+    bi, bj = brute_force_pairs(x, r, box, skin)
+    assert pair_set(pi, pj) == pair_set(bi, bj)
+    assert len(pi) == len(bi)  # no duplicates
+    check_structure(len(r), pi, pj, row_ptr, col_ptr, col_idx)
+
+
+@SETTINGS
+@given(cylinder_configs())
+def test_cylinder_pairs_match_brute_force(cfg):
+    x, r, box, skin = cfg
+    pi, pj, row_ptr, col_ptr, col_idx = build_pairs(x, r, box, skin)
+    bi, bj = brute_force_pairs(x, r, box, skin)
+    assert pair_set(pi, pj) == pair_set(bi, bj)
+    assert len(pi) == len(bi)
+    check_structure(len(r), pi, pj, row_ptr, col_ptr, col_idx)
+
+
+def test_brute_force_reference_is_minimum_image():
+    """The reference itself: a pair across the periodic face is found, one outside the cut is not."""
+    box = P.empty_box()
+    box[P.LATERAL] = P.LATERAL_PERIODIC
+    box[P.LX] = 20.0
+    box[P.LY] = 20.0
+    r = np.ones(3)
+    x = np.array([[0.2, 5.0, 0.0], [19.0, 5.0, 0.0], [10.0, 5.0, 0.0]])
+    assert pair_set(*brute_force_pairs(x, r, box, 0.1)) == {(0, 1)}  # distance 1.2 < 2.1
+    assert pair_set(*build_pairs(x, r, box, 0.1)[:2]) == {(0, 1)}
+    box[P.LATERAL] = P.LATERAL_CYLINDER
+    box[P.RCYL] = 20.0
+    assert pair_set(*brute_force_pairs(x, r, box, 0.1)) == set()  # distance 18.8 without images
+    assert pair_set(*build_pairs(x, r, box, 0.1)[:2]) == set()
+
+
+def test_periodic_pairs_for_positions_outside_the_box():
+    """The same periodic configuration written with other images must give the same pairs."""
+    box = P.empty_box()
+    box[P.LATERAL] = P.LATERAL_PERIODIC
+    box[P.LX] = 20.0
+    box[P.LY] = 20.0
+    r = np.ones(2)
+    x = np.array([[2.5, 5.0, 0.0], [4.3, 5.0, 0.0]])  # touching: distance 1.8 < 2
+    assert pair_set(*build_pairs(x, r, box, 0.2)[:2]) == {(0, 1)}
+    shifted = x.copy()
+    shifted[0, 0] += 20.0  # the image of particle 0 one box length along +x
+    assert pair_set(*brute_force_pairs(shifted, r, box, 0.2)) == {(0, 1)}
+    assert pair_set(*build_pairs(shifted, r, box, 0.2)[:2]) == {(0, 1)}
+
+
+@st.composite
+def history_cases(draw):
+    """An old and a new half list over the same N, drawn from all pairs i < j."""
+    n = draw(st.integers(2, 60))
+    seed = draw(st.integers(0, 2**32 - 1))
+    p_old = draw(st.floats(0.0, 1.0))
+    p_new = draw(st.floats(0.0, 1.0))
+    rng = np.random.default_rng(seed)
+    ii, jj = np.triu_indices(n, 1)
+    old = rng.uniform(size=len(ii)) < p_old
+    new = rng.uniform(size=len(ii)) < p_new
+    return n, ii[old], jj[old], ii[new], jj[new], rng
+
+
+@SETTINGS
+@given(history_cases())
+def test_carry_history_follows_keys(case):
+    n, oi, oj, ni, nj, rng = case
+    old_keys = (oi * n + oj).astype(np.int64)  # sorted, as triu_indices gives row-major order
+    old_s = rng.normal(size=(len(oi), 3))
+    old_d = rng.uniform(size=len(oi))
+    s, d = carry_history(old_keys, old_s, old_d, ni.astype(np.int64), nj.astype(np.int64), n)
+    assert s.shape == (len(ni), 3) and d.shape == (len(ni),)
+    lookup = {int(k): q for q, k in enumerate(old_keys)}
+    for k in range(len(ni)):
+        q = lookup.get(int(ni[k] * n + nj[k]))
+        if q is None:  # new contact: no history
+            assert np.all(s[k] == 0.0) and d[k] == 0.0
+        else:  # surviving contact: its history, bit for bit
+            assert np.array_equal(s[k], old_s[q]) and d[k] == old_d[q]
+
+
+def test_state_rebuild_carries_history_by_key():
+    """End to end: State.rebuild keeps the history of pairs that stay listed."""
+    from ipsdem.state import State
+
+    par = P.empty_par()
+    par[P.KN] = par[P.KS] = par[P.KWN] = par[P.KWS] = 1e6
+    par[P.DT] = 1e-4
+    par[P.SKIN] = 0.5
+    par[P.MAX_SPEED] = 1e3
+    box = P.empty_box()
+    box[P.LATERAL] = P.LATERAL_PERIODIC
+    box[P.LX] = box[P.LY] = 30.0
+    box[P.ZBOT] = -1e3
+    box[P.ZTOP] = 1e3
+    box[P.AREA] = 900.0
+    rng = np.random.default_rng(5)
+    x = np.column_stack([rng.uniform(0, 30, 150), rng.uniform(0, 30, 150), rng.uniform(0, 6, 150)])
+    stt = State.create(x, rng.uniform(1.0, 2.0, 150), 1000.0, par, box)
+    assert len(stt.pi) > 20
+    stt.hs = rng.normal(size=stt.hs.shape)
+    stt.hd = rng.uniform(size=stt.hd.shape)
+    before = {int(k): (stt.hs[q].copy(), stt.hd[q]) for q, k in enumerate(stt.pair_keys())}
+    # move a third of the particles far away: some pairs vanish, others appear
+    movers = rng.choice(150, 50, replace=False)
+    stt.x[movers, 0] = (stt.x[movers, 0] + 13.7) % 30.0
+    stt.rebuild()
+    bi, bj = brute_force_pairs(stt.x, stt.r, box, par[P.SKIN])
+    assert pair_set(stt.pi, stt.pj) == pair_set(bi, bj)
+    kept = 0
+    for q, k in enumerate(stt.pair_keys()):
+        if int(k) in before:
+            kept += 1
+            assert np.array_equal(stt.hs[q], before[int(k)][0]) and stt.hd[q] == before[int(k)][1]
+        else:
+            assert np.all(stt.hs[q] == 0.0) and stt.hd[q] == 0.0
+    assert 0 < kept < len(stt.pi)
