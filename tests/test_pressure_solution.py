@@ -1,0 +1,385 @@
+"""Pressure solution against exact solutions (physics.md section 7)."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+from scipy.optimize import brentq
+
+from ipsdem import params as P
+from ipsdem import read_results
+from ipsdem.analysis import (
+    lattice_porosity,
+    lattice_rate_diffusion,
+    lattice_rate_interface,
+    lattice_strain,
+)
+from ipsdem.config import ConfigError, load_config, loads_config
+from ipsdem.contact.area import lens_radius_sq
+from ipsdem.kinetics import HALITE, z_from_material
+from ipsdem.simulation import Simulation
+from ipsdem.state import sphere_mass
+
+from conftest import lattice_config
+
+K = 2.65e9
+RHO = 2100.0
+C_D = 2 * math.pi
+
+
+def write_spheres(path, x, r):
+    path.write_text("x,y,z,r\n" + "".join(
+        f"{a!r},{b!r},{c!r},{d!r}\n" for (a, b, c), d in zip(np.asarray(x).tolist(), r)))
+
+
+# ---------------------------------------------------------------- two spheres, constant force
+@pytest.mark.parametrize("r1,r2", [(1.0, 1.0), (1.0, 0.6)])
+def test_two_spheres_constant_force_follow_exact_overlap(tmp_path, r1, r2):
+    """Sphere 2 rests on sphere 1 on the bottom plane; gravity gives F = m2 g on the contact.
+
+    The total overlap grows as ``dh/dt = C_d Z_d F / A(h)^2`` from the elastic
+    ``h0 = F / k``; exact ``t(h) = (1 / (C_d Z_d F)) integral A(h)^2 dh``
+    (``pi^2 (r h - h^2/4)^2`` for equal radii).  Tolerance: overlap against
+    time to 1e-3 relative while the contact area grows tenfold.
+    """
+    m1, m2 = (float(sphere_mass(np.array(r), RHO)) for r in (r1, r2))
+    h0 = 1e-3 * r2
+    g = K * h0 / m2  # F = m2 g = k h0
+    f = m2 * g
+    z = 1e-15  # first step: the dissolved overlap grows by 0.14 % of the elastic one
+    hw = (m1 + m2) * g / K  # the wall contact carries both spheres (elastic only)
+    z1 = r1 - hw
+    x = [[5.0, 5.0, z1], [5.0, 5.0, z1 + r1 + r2 - h0]]
+    write_spheres(tmp_path / "s.csv", x, [r1, r2])
+
+    def area(h):
+        return math.pi * lens_radius_sq(r1 + r2 - h, r1, r2)
+
+    # when the area has grown tenfold
+    h_end = brentq(lambda h: area(h) - 10 * area(h0), h0, 0.5 * r2)
+    t_end = quad(lambda h: area(h) ** 2, h0, h_end, epsabs=0, epsrel=1e-12)[0] / (C_D * z * f)
+    (tmp_path / "c.toml").write_text(f"""
+[sample]
+source = "file"
+path = "s.csv"
+[domain]
+lateral = "periodic"
+size = [10.0, 10.0]
+bottom = 0.0
+top = 100.0
+[pressure_solution]
+law = "diffusion"
+z = {z}
+[[phase]]
+kind = "fixed"
+gravity = {g!r}
+pressure_solution = true
+until = {{ time = {t_end!r} }}
+[output]
+sample_every = 1000
+snapshot_every = 20000
+""")
+    sim = Simulation(load_config(tmp_path / "c.toml"))
+    sim.run(tmp_path / "r.h5", progress=False)
+    res = read_results(tmp_path / "r.h5")
+    times, overlaps = [], []
+    for snap in res.snapshots:
+        if len(snap["overlap"]):
+            times.append(snap["time"])
+            overlaps.append(snap["overlap"][0])
+    assert len(times) >= 8
+    for t, h in zip(times, overlaps):
+        t_of_h = lambda hh: quad(lambda u: area(u) ** 2, h0, hh, epsabs=0, epsrel=1e-12)[0] / (
+            C_D * z * f) - t
+        exact = brentq(t_of_h, h0 * (1 - 1e-9), h_end * 1.5)
+        assert h == pytest.approx(exact, rel=1e-3), (t, h, exact)
+    assert overlaps[-1] == pytest.approx(h_end, rel=1e-3)
+    assert area(overlaps[-1]) / area(h0) == pytest.approx(10, rel=5e-3)
+
+
+# ---------------------------------------------------------------- fixed overlap: relaxation
+def test_fixed_overlap_force_relaxes_exponentially(tmp_path):
+    """A periodic chain of three spheres at fixed total overlap (no sphere can move).
+
+    ``A`` is constant, so ``F(t) = F0 exp(-C_d Z_d k t / A^2)``; tolerance 1e-3.
+    """
+    h = 0.01
+    pitch = 2.0 - h
+    x = [[(k + 0.5) * pitch, 3.0, 50.0] for k in range(3)]
+    write_spheres(tmp_path / "s.csv", x, [1.0, 1.0, 1.0])
+    area = math.pi * (h - h * h / 4)
+    z = 4.9e-14
+    lam = C_D * z * K / area**2
+    t_end = 3.0 / lam
+    (tmp_path / "c.toml").write_text(f"""
+[sample]
+source = "file"
+path = "s.csv"
+[domain]
+lateral = "periodic"
+size = [{3 * pitch!r}, 6.0]
+bottom = 0.0
+top = 100.0
+[pressure_solution]
+z = {z}
+[[phase]]
+kind = "fixed"
+pressure_solution = true
+until = {{ time = {t_end!r} }}
+[output]
+sample_every = 500
+snapshot_every = 2000
+""")
+    sim = Simulation(load_config(tmp_path / "c.toml"))
+    sim.run(tmp_path / "r.h5", progress=False)
+    res = read_results(tmp_path / "r.h5")
+    f0 = K * h
+    n = 0
+    for snap in res.snapshots:
+        fn = np.linalg.norm(snap["normal_force"], axis=1)
+        assert len(fn) == 3
+        np.testing.assert_allclose(snap["overlap"], h, rtol=1e-9)
+        np.testing.assert_allclose(snap["contact_area"], area, rtol=1e-9)
+        np.testing.assert_allclose(fn, f0 * math.exp(-lam * snap["time"]), rtol=1e-3)
+        n += 1
+    assert n >= 10
+    assert np.linalg.norm(sim.state.x - np.array(x)) < 1e-9
+
+
+# ---------------------------------------------------------------- simple cubic lattice
+def lattice_creep(tmp_path, *, radius=1.0, stress=1e6, nz=5, strain=0.21, law="diffusion",
+                  z=1e-11, scaling="fixed", target=5e-4, prefactor=None):
+    """Creep of a 3 x 3 x nz lattice; returns lattice strain e, rate de/dt, rate*, stress."""
+    pre = f"prefactor = {prefactor}" if prefactor else ""
+    text = lattice_config(nx=3, ny=3, nz=nz, radius=radius, stress=stress, extra_phases=f"""
+[[phase]]
+name = "creep"
+kind = "hold"
+stress = {stress}
+pressure_solution = true
+until = {{ strain = {strain}, steps = 3000000 }}
+[pressure_solution]
+law = "{law}"
+z = {z}
+{pre}
+scaling = "{scaling}"
+adaptive = {{ inertial_number = {target} }}
+""", output="[output]\nsample_every = 100")
+    sim = Simulation(loads_config(text))
+    sim.run(tmp_path / f"creep-{radius}-{stress}-{law}-{scaling}.h5", progress=False)
+    res = read_results(tmp_path / f"creep-{radius}-{stress}-{law}-{scaling}.h5")
+    creep = res["phase"] == 1
+    force = 4 * stress * radius**2
+    height = sim.h0 * (1 - res["axial_strain"][creep])
+    # height = nz 2r - (nz - 1) h - 2 h_wall: solve for the contacts' overlap h = 2 r e
+    h = (nz * 2 * radius - 2 * force / K - height) / (nz - 1)
+    e = h / (2 * radius)
+    t = res["time"][creep]
+    rate = np.gradient(e, t)
+    rate_star = np.gradient(e, res["time_star"][creep])
+    return e[1:-1], rate[1:-1], rate_star[1:-1], res["wall_stress"][creep][1:-1], res, sim
+
+
+def test_lattice_creep_rate_matches_exact_from_2_to_20_percent(tmp_path):
+    """Adaptive Z: rate* against strain matches ``2 C_d / (pi^2 e^2 (2 - e)^2)`` to 1 %.
+
+    In dimensionless form, ``rate* = rate r^3 / (Z sigma)``, the exact lattice
+    rate holds whatever Z the run uses at each moment.
+    """
+    e, _, rate_star, stress, res, _ = lattice_creep(tmp_path, scaling="adaptive")
+    window = (e >= 0.02) & (e <= 0.20)
+    assert window.sum() > 100
+    exact = 2 * C_D / (math.pi**2 * e**2 * (2 - e) ** 2)
+    np.testing.assert_allclose(rate_star[window], exact[window], rtol=0.01)
+    # the servo held the stress throughout (0.1 %) and Z rose as the contacts grew
+    assert np.max(np.abs(stress[window] / 1e6 - 1)) < 1e-3
+    z = res["z_model"][res["phase"] == 1]
+    assert z[-1] > 20 * z[1]
+
+
+def test_lattice_creep_fixed_z_matches_exact_rate(tmp_path):
+    """Fixed Z, real time: ``de/dt = 2 C_d Z sigma / (pi^2 r^3 e^2 (2 - e)^2)`` to 1 % (2 to 6 %)."""
+    z = 1e-11
+    e, rate, _, _, _, _ = lattice_creep(tmp_path, z=z, strain=0.062)
+    window = (e >= 0.02) & (e <= 0.06)
+    assert window.sum() > 100
+    np.testing.assert_allclose(rate[window], lattice_rate_diffusion(e[window], z, 1e6, 1.0),
+                               rtol=0.01)
+
+
+def _rate_at(e, rate, e0):
+    return float(np.interp(e0, e, rate))
+
+
+def test_lattice_stress_exponent_is_one(tmp_path):
+    """Same Z, stresses 0.5 and 2 MPa: log-log slope of rate against stress 1 to 1e-3."""
+    runs = {s: lattice_creep(tmp_path, stress=s, strain=0.05)[:2] for s in (0.5e6, 2e6)}
+    for e0 in (0.03, 0.04):
+        r_lo = _rate_at(*runs[0.5e6], e0)
+        r_hi = _rate_at(*runs[2e6], e0)
+        assert math.log(r_hi / r_lo) / math.log(4.0) == pytest.approx(1.0, abs=1e-3)
+
+
+def test_lattice_radius_exponent_is_minus_three(tmp_path):
+    """Radii 0.5 and 1 at one stress: rate* is the same, i.e. rate ~ Z sigma r^-3, to 1e-3.
+
+    The exponent is ``-3 + d ln(rate*) / d ln(r)`` at a fixed strain; adaptive
+    runs at the same inertial number keep both runs equally quasi-static.
+    """
+    runs = {}
+    for radius in (0.5, 1.0):
+        e, _, rate_star, *_ = lattice_creep(tmp_path, radius=radius, strain=0.05,
+                                            scaling="adaptive", target=1e-4)
+        runs[radius] = (e, rate_star)
+    for e0 in (0.03, 0.04):
+        ratio = _rate_at(*runs[0.5], e0) / _rate_at(*runs[1.0], e0)
+        exponent = -3 + math.log(ratio) / math.log(0.5)
+        assert exponent == pytest.approx(-3.0, abs=1e-3)
+
+
+def test_lattice_interface_law_matches_its_exact_rate(tmp_path):
+    """Interface law on the lattice: ``de/dt = 2 C_i Z_i sigma / (pi r e (2 - e))`` to 1 %.
+
+    Derived like the diffusion form, with ``dh/dt = C_i Z_i F / A``; checked in
+    real time at fixed Z between 2 and 10 % strain.
+    """
+    z = 5e-10
+    e, rate, *_ = lattice_creep(tmp_path, law="interface", z=z, strain=0.11)
+    window = (e >= 0.02) & (e <= 0.10)
+    assert window.sum() > 50
+    np.testing.assert_allclose(rate[window], lattice_rate_interface(e[window], z, 1e6, 1.0),
+                               rtol=0.01)
+
+
+def test_prefactor_scales_the_rate(tmp_path):
+    """Doubling C_d doubles the rate at a given strain (fixed Z), to 1e-3."""
+    base = lattice_creep(tmp_path, z=5e-12, strain=0.04)[:2]
+    double = lattice_creep(tmp_path, z=5e-12, strain=0.04, prefactor=4 * math.pi)[:2]
+    assert _rate_at(*double, 0.03) / _rate_at(*base, 0.03) == pytest.approx(2.0, rel=1e-3)
+
+
+# ---------------------------------------------------------------- kinetics and units
+def test_halite_z_at_40_celsius():
+    """Z_d = 4 Omega DCS0 exp(-dH/RT) / (RT) = 9.45e-27 m^3/(Pa s) at 40 C, to 1e-3."""
+    assert z_from_material("halite", 313.15) == pytest.approx(9.45e-27, rel=1e-3)
+    lo, hi = (z_from_material("halite", 313.15, e) for e in ("low", "high"))
+    assert lo / z_from_material("halite", 313.15) == pytest.approx(1.39 / 2.79)
+    assert hi / z_from_material("halite", 313.15) == pytest.approx(4.19 / 2.79)
+    assert HALITE["mean"].activation_enthalpy == 24.5e3
+
+
+def test_real_units_follow_from_the_scaling(tmp_path):
+    """Results carry t*, rate* and real time and rate; their ratios are the scaling rules."""
+    text = lattice_config(nx=3, ny=3, nz=3, extra_phases="""
+[[phase]]
+kind = "hold"
+stress = 1.08e6
+pressure_solution = true
+until = { steps = 3000 }
+[pressure_solution]
+z = 1e-13
+[pressure_solution.real]
+radius = 31.5e-6
+material = "halite"
+temperature = 313.15
+""", stress=1.08e6, output="[output]\nsample_every = 100")
+    sim = Simulation(loads_config(text))
+    sim.run(tmp_path / "r.h5", progress=False)
+    res = read_results(tmp_path / "r.h5")
+    on = res["phase"] == 1
+    t_ps = res["time"][on] - res["time"][on][0]
+    z_real = z_from_material("halite", 313.15)
+    factor = (1e-13 / 1.0**3) / (z_real / 31.5e-6**3)  # real seconds per model second
+    # physics.md: real rates are model rates x 3.07 for the paper's Z_d = 9.58e-27
+    assert 1 / factor == pytest.approx(3.07 * z_real / 9.58e-27, rel=2e-3)
+    np.testing.assert_allclose(res["time_star"][on] - res["time_star"][on][0],
+                               t_ps * 1e-13 * 1.08e6, rtol=1e-9)
+    np.testing.assert_allclose(res["time_real"][on] - res["time_real"][on][0], t_ps * factor,
+                               rtol=1e-9)
+    rate = res["axial_strain_rate"][on][1:]
+    np.testing.assert_allclose(res["axial_strain_rate_star"][on][1:], rate / (1e-13 * 1.08e6),
+                               rtol=1e-9)
+    np.testing.assert_allclose(res["axial_strain_rate_real"][on][1:], rate / factor, rtol=1e-9)
+    # the dry loading phase has no dimensionless clock
+    assert np.all(res["time_star"][res["phase"] == 0] == 0)
+    assert np.all(np.isnan(res["axial_strain_rate_star"][res["phase"] == 0]))
+
+
+def test_z_from_real_material_when_model_z_is_absent():
+    text = lattice_config(nx=3, ny=3, nz=3, extra_phases="""
+[[phase]]
+kind = "hold"
+stress = 1e6
+pressure_solution = true
+until = { steps = 10 }
+[pressure_solution.real]
+radius = 1e-4
+material = "halite"
+temperature = 313.15
+""")
+    sim = Simulation(loads_config(text))
+    sim.run(progress=False)
+    assert sim.state.par[P.PS_Z] == pytest.approx(z_from_material("halite", 313.15) / 1e-12)
+
+
+def test_pressure_solution_config_errors():
+    with pytest.raises(ConfigError, match="pressure solution on"):
+        loads_config(lattice_config(extra_phases="""
+[[phase]]
+kind = "hold"
+stress = 1e6
+pressure_solution = true
+until = { steps = 10 }
+"""))
+    with pytest.raises(ConfigError, match="give 'z'"):
+        loads_config(lattice_config(extra_phases='[pressure_solution]\nlaw = "diffusion"'))
+    with pytest.raises(ConfigError, match="'material' and 'temperature'"):
+        loads_config(lattice_config(extra_phases="[pressure_solution]\nz = 1e-13\n"
+                                                 "[pressure_solution.real]\nradius = 1e-5"))
+
+
+def test_pressure_solution_is_off_in_dry_phases():
+    """A dry phase leaves every dissolved overlap at zero."""
+    sim = Simulation(loads_config(lattice_config(nx=3, ny=3, nz=3, extra_phases="""
+[[phase]]
+kind = "hold"
+stress = 1e6
+until = { steps = 2000 }
+[pressure_solution]
+z = 1e-10
+""")))
+    sim.run(progress=False)
+    assert np.all(sim.state.hd == 0.0) and sim.state.par[P.PS_LAW] == P.PS_OFF
+
+
+def test_wall_pressure_solution_switch(tmp_path):
+    """With walls = true the sphere-wall contacts dissolve too; by default they do not."""
+    for walls in (False, True):
+        sim = Simulation(loads_config(lattice_config(nx=3, ny=3, nz=3, extra_phases=f"""
+[[phase]]
+kind = "hold"
+stress = 1e6
+pressure_solution = true
+until = {{ steps = 2000 }}
+[pressure_solution]
+z = 1e-11
+walls = {str(walls).lower()}
+""")))
+        sim.run(progress=False)
+        assert np.any(sim.state.hd > 0)
+        assert np.any(sim.state.wd > 0) == walls
+
+
+def test_analytical_model_inverts_and_scales():
+    """The simple cubic model: porosity and strain are inverse maps; rate ~ sigma / r^3."""
+    e = np.linspace(0.01, 0.3, 30)
+    np.testing.assert_allclose(lattice_strain(lattice_porosity(e)), e, rtol=1e-12)
+    assert lattice_porosity(0.0) == pytest.approx(1 - math.pi / 6)
+    from ipsdem.analysis import rate_vs_porosity
+
+    phi = np.array([0.35, 0.30])
+    base = rate_vs_porosity(phi, 1.08e6, 33.5e-6, 313.15)
+    np.testing.assert_allclose(rate_vs_porosity(phi, 2.16e6, 33.5e-6, 313.15), 2 * base)
+    np.testing.assert_allclose(rate_vs_porosity(phi, 1.08e6, 67e-6, 313.15), base / 8)
+    assert np.all(np.diff(base) < 0)  # slower as porosity falls
