@@ -20,21 +20,35 @@ def example_text(name: str) -> str:
     return resources.files("ipsdem").joinpath("examples", f"{name}.toml").read_text()
 
 
-def _run(cfg, output: Path, quiet: bool) -> None:
-    from ipsdem.simulation import Simulation
+def _guarded(work, output: Path):
+    """Run ``work()``; turn the run's failures into clear messages and exit codes."""
+    from ipsdem.simulation import Interrupted
 
     try:
-        sim = Simulation(cfg)
-        summary = sim.run(results=output, progress=not quiet)
+        summary = work()
     except (ConfigError, ResultsError) as err:
         raise click.ClickException(str(err)) from None
     except BlowUpError as err:
-        raise click.ClickException(f"{err} (results so far are in {output})") from None
+        raise click.ClickException(
+            f"{err}\nresults so far are in {output}; the last good checkpoint is kept") from None
+    except Interrupted as err:
+        click.echo(f"{err}".replace("RESULTS.h5", str(output)), err=True)
+        sys.exit(130)
     except KeyboardInterrupt:
         click.echo(f"interrupted; results so far are in {output}", err=True)
         sys.exit(130)
     click.echo(summary.line())
     click.echo(f"results: {output}")
+
+
+def _run(cfg, output: Path, quiet: bool, overwrite: bool = True) -> None:
+    from ipsdem.simulation import Simulation
+
+    if output.exists() and not overwrite:
+        raise click.ClickException(
+            f"{output} exists; choose another -o, pass --overwrite, or continue it with "
+            f"'ipsdem resume {output}'")
+    _guarded(lambda: Simulation(cfg).run(results=output, progress=not quiet), output)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -54,15 +68,31 @@ def main() -> None:
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
 @click.option("--threads", type=click.IntRange(min=1), default=None,
               help="Worker threads for the compiled kernels (overrides run.threads).")
-def run(config: Path, output: Path | None, quiet: bool, threads: int | None) -> None:
-    """Run the simulation described by CONFIG and write its results."""
+@click.option("--overwrite", is_flag=True, help="Replace an existing results file.")
+def run(config: Path, output: Path | None, quiet: bool, threads: int | None,
+        overwrite: bool) -> None:
+    """Run the simulation described by CONFIG and write its results.
+
+    A checkpoint (RESULTS.checkpoint.h5) is kept beside the results; Ctrl-C
+    writes one and stops, and 'ipsdem resume RESULTS' continues the run.
+    """
     try:
         cfg = load_config(config)
     except ConfigError as err:
         raise click.ClickException(f"{config}: {err}") from None
     if threads is not None:
         cfg = cfg.model_copy(update={"run": cfg.run.model_copy(update={"threads": threads})})
-    _run(cfg, output or config.with_suffix(".h5"), quiet)
+    _run(cfg, output or config.with_suffix(".h5"), quiet, overwrite)
+
+
+@main.command()
+@click.argument("results", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
+def resume(results: Path, quiet: bool) -> None:
+    """Continue an interrupted or killed run from its last checkpoint."""
+    from ipsdem.simulation import resume as resume_run
+
+    _guarded(lambda: resume_run(results, progress=not quiet), results)
 
 
 @main.command()
@@ -79,6 +109,34 @@ def demo(output: Path, quiet: bool) -> None:
 def example(name: str) -> None:
     """Print the example configuration NAME (TOML) to standard output."""
     click.echo(example_text(name), nl=False)
+
+
+@main.command()
+@click.argument("results", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--vtk", "vtk_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Write every snapshot as VTK files (particles, contacts, .pvd series) here.")
+@click.option("--lammps", "lammps_file", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Write one snapshot as a LAMMPS data file (atom_style sphere).")
+@click.option("--snapshot", "snapshots", type=int, multiple=True,
+              help="Snapshot index (negative counts from the end); repeat for several. "
+                   "Default: all for --vtk, the last for --lammps.")
+def export(results: Path, vtk_dir: Path | None, lammps_file: Path | None,
+           snapshots: tuple[int, ...]) -> None:
+    """Export snapshots of RESULTS for ParaView (--vtk) or LAMMPS (--lammps)."""
+    from ipsdem.io.lammps import export_lammps
+    from ipsdem.io.vtk import export_vtk
+
+    if vtk_dir is None and lammps_file is None:
+        raise click.UsageError("give --vtk DIR and/or --lammps FILE")
+    try:
+        if vtk_dir is not None:
+            paths = export_vtk(results, vtk_dir, list(snapshots) or None)
+            click.echo(f"wrote {len(paths)} VTK files to {vtk_dir}")
+        if lammps_file is not None:
+            export_lammps(results, lammps_file, snapshots[-1] if snapshots else -1)
+            click.echo(f"wrote {lammps_file}")
+    except (ResultsError, ConfigError, IndexError) as err:
+        raise click.ClickException(str(err)) from None
 
 
 @main.command()

@@ -49,7 +49,43 @@ class FileSample(_Model):
     format: Literal["auto", "csv", "lammps"] = "auto"
 
 
-Sample = Annotated[Union[LatticeSample, FileSample], Field(discriminator="source")]
+class RandomSample(_Model):
+    """``count`` spheres at random, non-overlapping positions at low density.
+
+    ``radius`` is a size distribution (see docs/config.md); the spheres fill
+    the box or cylinder from ``domain.bottom`` up to the height at which their
+    solid volume fraction is ``solid_fraction``.
+    """
+
+    source: Literal["random"]
+    count: Annotated[int, Field(ge=1)]
+    radius: Any
+    solid_fraction: Annotated[float, Field(gt=0.0, le=0.4)] = 0.1
+
+    @model_validator(mode="after")
+    def _distribution(self):
+        from pydantic import TypeAdapter
+
+        from ipsdem.distributions import RadiusDistribution
+
+        object.__setattr__(self, "radius",
+                           TypeAdapter(RadiusDistribution).validate_python(self.radius))
+        return self
+
+
+class CheckpointSample(_Model):
+    """The state saved by an earlier run (positions, velocities, contact history).
+
+    ``path`` is that run's results file (its checkpoint lies beside it) or a
+    checkpoint file.
+    """
+
+    source: Literal["checkpoint"]
+    path: str
+
+
+Sample = Annotated[Union[LatticeSample, FileSample, RandomSample, CheckpointSample],
+                   Field(discriminator="source")]
 
 
 # --- domain -----------------------------------------------------------------
@@ -143,7 +179,8 @@ class AdaptiveScaling(_Model):
     The inertial number of the contacts' approach, ``I = <V_ps> sqrt(rho / sigma)``
     over the strong contacts, is held at ``inertial_number``; and no strong
     contact's dissolved overlap grows by more than ``max_growth`` of its elastic
-    overlap in one step.  Z changes by at most the factor ``max_change`` per update.
+    overlap in one step.  Z drops to these bounds at once and rises by at most the
+    factor ``max_change`` per update.
     """
 
     inertial_number: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-5
@@ -209,35 +246,74 @@ class Phase(_Model):
     kinds: ``load`` and ``hold`` (servo on the axial ``stress``; ``hold`` with
     pressure solution is the creep test), ``fixed`` (walls fixed; with pressure
     solution, the stress-relaxation test), ``move`` (top plane at ``velocity``,
-    negative = downwards).
+    negative = downwards), ``settle`` (gravity and damping on, walls fixed,
+    until the spheres are at rest), ``cycle`` (the axial load cycled between
+    ``low`` and ``high`` times ``stress`` until the porosity stops changing).
     """
 
-    kind: Literal["load", "hold", "fixed", "move"]
+    kind: Literal["load", "hold", "fixed", "move", "settle", "cycle"]
     name: str | None = None
-    until: Until
+    until: Until | None = None
     stress: PositiveFloat | None = None
     velocity: float | None = None
-    gravity: NonNegFloat = 0.0
-    damping: Fraction = 0.0
+    gravity: NonNegFloat | None = None  # default 9.81 for settle, else 0
+    damping: Fraction | None = None  # default 0.1 for settle, else 0
     friction: NonNegFloat | None = None
     wall_friction: NonNegFloat | None = None
+    normal_stiffness: PositiveFloat | None = None
+    shear_stiffness: PositiveFloat | None = None
     check_every: Annotated[int, Field(ge=1)] = 100
     pressure_solution: bool = False
+    approach: bool = True
+    tolerance: PositiveFloat | None = None
+    low: PositiveFloat = 1.0
+    high: PositiveFloat = 10.0
+    max_cycles: Annotated[int, Field(ge=1)] = 20
+    settle_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-4
 
     @model_validator(mode="after")
     def _kind_needs(self):
-        if self.kind in ("load", "hold") and self.stress is None:
-            raise ValueError(f"a '{self.kind}' phase needs 'stress' (axial stress in Pa, > 0)")
-        if self.kind == "move" and self.velocity is None:
+        k = self.kind
+        if k in ("load", "hold", "cycle") and self.stress is None:
+            raise ValueError(f"a '{k}' phase needs 'stress' (axial stress in Pa, > 0)")
+        if k == "move" and self.velocity is None:
             raise ValueError("a 'move' phase needs 'velocity' (top plane velocity in m/s)")
-        if self.kind not in ("load", "hold") and self.until.settled is not None:
+        if k in ("load", "hold", "fixed", "move") and self.until is None:
+            raise ValueError(f"a '{k}' phase needs 'until' (when it ends)")
+        if k not in ("load", "hold") and self.until is not None and self.until.settled is not None:
             raise ValueError("'until.settled' applies to servo phases ('load', 'hold') only")
+        if k == "cycle" and not self.high > self.low:
+            raise ValueError(f"'high' ({self.high}) must exceed 'low' ({self.low})")
+        if k == "settle" and (self.gravity_value <= 0.0):
+            raise ValueError("a 'settle' phase needs gravity > 0")
         return self
+
+    @property
+    def gravity_value(self) -> float:
+        if self.gravity is not None:
+            return self.gravity
+        return 9.81 if self.kind == "settle" else 0.0
+
+    @property
+    def damping_value(self) -> float:
+        if self.damping is not None:
+            return self.damping
+        return 0.1 if self.kind == "settle" else 0.0
+
+    @property
+    def tolerance_value(self) -> float:
+        """settle: kinetic energy per sphere over m g d; cycle: porosity change per cycle."""
+        if self.tolerance is not None:
+            return self.tolerance
+        return 1e-5 if self.kind == "settle" else 1e-3
 
 
 class Output(_Model):
     sample_every: Annotated[int, Field(ge=1)] = 200
     snapshot_every: Annotated[int, Field(ge=0)] = 0  # steps; 0: at phase ends only
+    snapshot_porosity: Annotated[float, Field(gt=0.0, lt=1.0)] | None = None
+    checkpoint_every: Annotated[int, Field(ge=0)] = 0  # steps; 0: phase ends only
+    checkpoint_minutes: Annotated[float, Field(ge=0.0)] = 10.0  # 0: never by the clock
 
 
 class Run(_Model):
@@ -286,7 +362,8 @@ def _path(loc: tuple) -> str:
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part in ("lattice", "file", "periodic", "cylinder"):
+        elif part in ("lattice", "file", "random", "checkpoint", "periodic", "cylinder",
+                      "constant", "uniform", "gaussian", "lognormal", "powerlaw", "bimodal"):
             continue  # pydantic's name for the chosen variant, not a key
         else:
             out += ("." if out else "") + str(part)
@@ -312,7 +389,7 @@ def parse_config(data: dict, base_dir: Path | None = None) -> Config:
         cfg = Config.model_validate(data)
     except ValidationError as err:
         raise ConfigError(_format(err)) from None
-    if isinstance(cfg.sample, FileSample) and base_dir is not None:
+    if isinstance(cfg.sample, (FileSample, CheckpointSample)) and base_dir is not None:
         p = Path(cfg.sample.path)
         if not p.is_absolute():
             cfg = cfg.model_copy(

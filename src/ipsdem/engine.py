@@ -34,6 +34,7 @@ from ipsdem.params import (
     LATERAL_PERIODIC,
     LX,
     LY,
+    MAX_OVERLAP,
     MAX_SPEED,
     SIGMA_BOT,
     SIGMA_TARGET,
@@ -54,20 +55,20 @@ from ipsdem.space import wrap
 # info[]: what a call of advance reports back
 INFO_REBUILD = 0  # 1.0 when the neighbour list must be rebuilt before the next step
 INFO_SERVO_ERR = 1  # largest |sigma - target| / target seen by the servo (running max)
-INFO_BLOWUP = 2  # 0 fine, 1 non-finite or too fast particle
+INFO_BLOWUP = 2  # 0 fine, 1 non-finite or too fast particle, 2 overlap too large
 INFO_PARTICLE = 3  # index of the offending particle
 INFO_STEP = 4  # step (within the call) at which it happened
 NINFO = 5
 
 
 def evaluate_forces(x, v, w, f, t, r, m, pi, pj, row_ptr, col_ptr, col_idx,
-                    hs, hd, pF, pC, pl, pfn, parea, ws, wd, wfn, par, box):
+                    hs, hd, pF, pC, pl, pfn, parea, ws, wd, wfn, par, box, guard):
     """Forces and torques of the current state, leaving the history unchanged."""
     for k in prange(pi.shape[0]):
         pair_contact(k, x, v, w, r, pi, pj, hs, hd, pF, pC, pl, pfn, parea, par, box, 0.0)
     for i in prange(x.shape[0]):
-        particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC, pl,
-                        ws, wd, wfn, par, box, 0.0)
+        particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC, pl, pfn,
+                        ws, wd, wfn, par, box, 0.0, guard)
     _measure_walls(wfn, box)
 
 
@@ -112,7 +113,7 @@ def _servo(box, info):
 
 def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
             pi, pj, row_ptr, col_ptr, col_idx, hs, hd, pF, pC, pl, pfn, parea,
-            ws, wd, wfn, par, box, info):
+            ws, wd, wfn, par, box, guard, info):
     """Advance up to ``nsteps`` steps; return the number of steps taken.
 
     Arrays: positions ``x``, velocities ``v``, angular velocities ``w``,
@@ -122,7 +123,8 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
     (P, 3) tangential displacement and ``hd`` (P,) dissolved overlap, and
     outputs ``pF``, ``pC`` (P, 3), branch lengths ``pl`` (P, 2), ``pfn``, ``parea`` (P,).  Wall-contact
     history ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).
-    ``par`` and ``box`` as in :mod:`ipsdem.params`; ``info`` (NINFO,) reports.
+    ``par`` and ``box`` as in :mod:`ipsdem.params`; ``guard`` (N,) scratch for
+    the overlap check; ``info`` (NINFO,) reports.
 
     Velocity Verlet: ``v += dt/2 F/m; x += dt v; F = F(x, v); v += dt/2 F/m``
     (and likewise for rotation; derived, standard DEM practice).
@@ -136,6 +138,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
     ly = box[LY]
     lim2 = (0.5 * par[SKIN]) ** 2
     vmax2 = par[MAX_SPEED] ** 2
+    omax = par[MAX_OVERLAP]
     for step in range(nsteps):
         for i in prange(n):
             for d in range(3):
@@ -151,8 +154,8 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
         for k in prange(npair):
             pair_contact(k, x, v, w, r, pi, pj, hs, hd, pF, pC, pl, pfn, parea, par, box, dt)
         for i in prange(n):
-            particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC, pl,
-                            ws, wd, wfn, par, box, dt)
+            particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC, pl, pfn,
+                            ws, wd, wfn, par, box, dt, guard)
             for d in range(3):
                 v[i, d] += half * f[i, d] * inv_m[i]
                 w[i, d] += half * t[i, d] * inv_i[i]
@@ -163,6 +166,11 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
             sp = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
             if not sp <= vmax2 or not math.isfinite(x[i, 2]):
                 info[INFO_BLOWUP] = 1.0
+                info[INFO_PARTICLE] = i
+                info[INFO_STEP] = step
+                return step + 1
+            if guard[i] > omax:
+                info[INFO_BLOWUP] = 2.0
                 info[INFO_PARTICLE] = i
                 info[INFO_STEP] = step
                 return step + 1

@@ -187,16 +187,23 @@ def _damp(f, vel, alpha):
 
 
 @njit(cache=True, inline="always")
-def particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC, pl,
-                    ws, wd, wfn, par, box, dt):
-    """Total force and torque on particle ``i`` into ``f[i]`` and ``t[i]``."""
+def particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC, pl, pfn,
+                    ws, wd, wfn, par, box, dt, guard):
+    """Total force and torque on particle ``i`` into ``f[i]`` and ``t[i]``.
+
+    ``guard[i]`` becomes the largest elastic overlap of the particle's
+    contacts as a fraction of its radius (``Fn / (k r)``), for the blow-up check.
+    """
     f0 = 0.0
     f1 = 0.0
     f2 = 0.0
     c0 = 0.0
     c1 = 0.0
     c2 = 0.0
+    fmax = 0.0
     for k in range(row_ptr[i], row_ptr[i + 1]):
+        if pfn[k] > fmax:
+            fmax = pfn[k]
         f0 += pF[k, 0]
         f1 += pF[k, 1]
         f2 += pF[k, 2]
@@ -206,6 +213,8 @@ def particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC, p
         c2 += arm * pC[k, 2]
     for q in range(col_ptr[i], col_ptr[i + 1]):
         k = col_idx[q]
+        if pfn[k] > fmax:
+            fmax = pfn[k]
         f0 -= pF[k, 0]
         f1 -= pF[k, 1]
         f2 -= pF[k, 2]
@@ -244,6 +253,8 @@ def particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC, p
             t0 += b0
             t1 += b1
             t2 += b2
+    wmax = max(wfn[i, WALL_BOTTOM], wfn[i, WALL_TOP], wfn[i, WALL_CYLINDER])
+    guard[i] = max(fmax / par[KN], wmax / par[KWN]) / r[i]
     f2 -= m[i] * par[GRAVITY]
     alpha = par[DAMPING]
     if alpha > 0.0:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ipsdem.config import ConfigError, FileSample, LatticeSample
+from ipsdem.config import ConfigError, CylinderDomain, FileSample, LatticeSample, RandomSample
 
 
 def lattice(nx: int, ny: int, nz: int, radius: float, gap: float = 0.0):
@@ -83,18 +83,21 @@ def read_lammps_data(path: Path):
     return data[:, 4:7].copy(), 0.5 * data[:, 2].copy()
 
 
-def make_sample(sample, centred: bool = False):
-    """Positions and radii for a ``[sample]`` table.
+def make_sample(cfg, rng: np.random.Generator):
+    """Positions, radii and the suggested top-plane height for a config's ``[sample]``.
 
-    ``centred``: put a lattice's axis on ``x = y = 0`` (for the cylinder).
+    The top is ``None`` (meaning: the highest sphere's top) except for random
+    samples, whose insertion region sets it.
     """
+    sample = cfg.sample
+    centred = isinstance(cfg.domain, CylinderDomain)
     if isinstance(sample, LatticeSample):
         x, r = lattice(sample.nx, sample.ny, sample.nz, sample.radius, sample.gap)
-        if centred:
+        if centred:  # the cylinder's axis is x = y = 0
             pitch = 2.0 * sample.radius + sample.gap
             x[:, 0] -= 0.5 * sample.nx * pitch
             x[:, 1] -= 0.5 * sample.ny * pitch
-        return x, r
+        return x, r, None
     if isinstance(sample, FileSample):
         path = Path(sample.path)
         if not path.exists():
@@ -105,5 +108,25 @@ def make_sample(sample, centred: bool = False):
         x, r = read_csv(path) if fmt == "csv" else read_lammps_data(path)
         if np.any(r <= 0) or not np.all(np.isfinite(x)):
             raise ConfigError(f"sample.path: {path} has non-positive radii or non-finite positions")
-        return x, r
+        return x, r, None
+    if isinstance(sample, RandomSample):
+        from ipsdem.distributions import sample_radii
+        from ipsdem.packing import random_packing
+
+        r = sample_radii(sample.radius, sample.count, rng)
+        dom = cfg.domain
+        bottom = dom.bottom if dom.bottom is not None else 0.0
+        try:
+            if centred:
+                x, top = random_packing(r, "cylinder", radius=dom.radius, bottom=bottom,
+                                        solid_fraction=sample.solid_fraction, rng=rng)
+            else:
+                if dom.size is None:
+                    raise ConfigError("invalid configuration:\n  domain.size: required for a "
+                                      "random sample in a periodic box")
+                x, top = random_packing(r, "periodic", size=dom.size, bottom=bottom,
+                                        solid_fraction=sample.solid_fraction, rng=rng)
+        except ValueError as err:
+            raise ConfigError(f"invalid configuration:\n  sample: {err}") from None
+        return x, r, top
     raise ConfigError(f"sample.source: unsupported source {sample!r}")

@@ -13,10 +13,11 @@ real time through ``dt_real = dt * (Z / r_min^n) / (Z_real / r_real^n)``.
 
 Adaptive scaling (beyond the paper) sets, every ``check_every`` steps::
 
-    Z = min(Z_I, Z_growth, z_max),  changed by at most a factor max_change,
+    Z = min(Z_I, Z_growth, z_max)
 
 over the *strong* contacts (normal force at least the mean, the network that
-carries the load):
+carries the load); Z falls to the bound at once but rises by at most the
+factor ``max_change`` per update:
 
 * ``Z_I = I_target sqrt(sigma / rho) / <q>`` holds the inertial number of the
   contacts' approach, ``I = <V_ps> sqrt(rho / sigma)``, at its target; since
@@ -44,7 +45,9 @@ LAW_CODES = {"off": P.PS_OFF, "diffusion": P.PS_DIFFUSION, "interface": P.PS_INT
 class Scaling:
     """Owns ``par[PS_*]`` of a state and the clocks of pressure solution."""
 
-    def __init__(self, cfg: Config, derived, state):
+    _SAVED = ("z", "active", "sigma_ref", "time_star", "time_real", "phase_time_star")
+
+    def __init__(self, cfg: Config, derived, state, restore: dict | None = None):
         ps = cfg.pressure_solution
         self.cfg = ps
         self.state = state
@@ -65,14 +68,21 @@ class Scaling:
             self.z = self.z_real * (self.r_min / ps.real.radius) ** self.exponent
         else:
             self.z = None  # adaptive, chosen when pressure solution starts
-        state.par[P.PS_C] = self.c
-        state.par[P.PS_WALLS] = 1.0 if ps.walls else 0.0
-        state.par[P.PS_LAW] = P.PS_OFF
+        if restore is None:
+            state.par[P.PS_C] = self.c
+            state.par[P.PS_WALLS] = 1.0 if ps.walls else 0.0
+            state.par[P.PS_LAW] = P.PS_OFF
         self.active = False
         self.sigma_ref = float("nan")
         self.time_star = 0.0
         self.time_real = 0.0
         self.phase_time_star = 0.0
+        if restore is not None:  # from a checkpoint; state.par already holds PS_*
+            for name in self._SAVED:
+                setattr(self, name, restore[name])
+
+    def to_dict(self) -> dict:
+        return {name: getattr(self, name) for name in self._SAVED}
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -159,5 +169,5 @@ class Scaling:
         return target
 
     def adaptive_update(self, z: float) -> float:
-        k = self.cfg.adaptive.max_change
-        return float(min(max(self.adaptive_target(), z / k), z * k))
+        """Down to the bound at once (always safe); up by at most ``max_change``."""
+        return float(min(self.adaptive_target(), z * self.cfg.adaptive.max_change))

@@ -1,15 +1,19 @@
 """A run: the sample and boundaries built from a config, then its phases in order.
 
 Python orchestrates between chunks of compiled steps: each chunk runs up to
-the next sample, snapshot or phase check (``check_every`` steps), so the
-per-step cost stays inside :func:`ipsdem.engine.advance`.
+the next sample, snapshot, checkpoint or phase check (``check_every``
+steps), so the per-step cost stays inside :func:`ipsdem.engine.advance`.
+Chunk boundaries follow from the step count alone, so a resumed run takes
+exactly the steps of an uninterrupted one.
 """
 
 from __future__ import annotations
 
 import math
+import signal
+import threading
 import time as wallclock
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numba
@@ -18,13 +22,28 @@ from tqdm import tqdm
 
 from ipsdem import observables as obs
 from ipsdem import params as P
-from ipsdem.config import Config, ConfigError, CylinderDomain, LatticeSample, Phase, check_geometry
+from ipsdem.config import (
+    CheckpointSample,
+    Config,
+    ConfigError,
+    CylinderDomain,
+    LatticeSample,
+    Phase,
+    check_geometry,
+)
 from ipsdem.engine import INFO_SERVO_ERR
+from ipsdem.io.checkpoint import Checkpoint, checkpoint_path, write_checkpoint
 from ipsdem.io.results import TIMESERIES, ResultsWriter
-from ipsdem.scaling import Scaling
 from ipsdem.sample import make_sample
+from ipsdem.scaling import Scaling
 from ipsdem.space import top_area
 from ipsdem.state import State, sphere_mass
+
+SERVO_KINDS = ("load", "hold", "cycle")
+
+
+class Interrupted(Exception):
+    """The run was stopped by the user (Ctrl-C) after writing a checkpoint."""
 
 
 @dataclass(frozen=True)
@@ -36,6 +55,7 @@ class Derived:
     skin: float
     r_min: float
     r_mean: float
+    m_mean: float
     gain: float
     k_max: float
     integral_steps: int
@@ -43,9 +63,11 @@ class Derived:
     @staticmethod
     def from_config(cfg: Config, r: np.ndarray, height: float) -> "Derived":
         mat, walls = cfg.material, cfg.walls
-        ks = mat.shear_stiffness or mat.normal_stiffness
-        kws = walls.shear_stiffness or walls.stiffness
-        k_max = max(mat.normal_stiffness, ks, walls.stiffness, kws)
+        stiffnesses = [mat.normal_stiffness, mat.shear_stiffness or mat.normal_stiffness,
+                       walls.stiffness, walls.shear_stiffness or walls.stiffness]
+        for p in cfg.phase:
+            stiffnesses += [k for k in (p.normal_stiffness, p.shear_stiffness) if k is not None]
+        k_max = max(stiffnesses)
         m_min = float(sphere_mass(np.array([r.min()]), mat.density)[0])
         t_c = math.sqrt(m_min / k_max)  # paper section 3.2: t_c = sqrt(m_min / k)
         dt = cfg.run.dt if cfg.run.dt is not None else cfg.run.dt_factor * t_c
@@ -62,11 +84,12 @@ class Derived:
         else:
             layers = max(1.0, height / (2.0 * r_mean))
             integral = int(round(layers / cfg.servo.gain_factor))
-        return Derived(dt=dt, t_c=t_c, skin=skin, r_min=r_min, r_mean=r_mean, gain=gain,
-                       k_max=k_max, integral_steps=integral)
+        m_mean = float(np.mean(sphere_mass(r, mat.density)))
+        return Derived(dt=dt, t_c=t_c, skin=skin, r_min=r_min, r_mean=r_mean, m_mean=m_mean,
+                       gain=gain, k_max=k_max, integral_steps=integral)
 
 
-def build_box(cfg: Config, x: np.ndarray, r: np.ndarray) -> np.ndarray:
+def build_box(cfg: Config, x: np.ndarray, r: np.ndarray, top: float | None = None) -> np.ndarray:
     """Boundary state for the sample: lateral boundary, bottom and top planes."""
     box = P.empty_box()
     dom = cfg.domain
@@ -81,23 +104,29 @@ def build_box(cfg: Config, x: np.ndarray, r: np.ndarray) -> np.ndarray:
                 f"{rho[k]:.6g}, outside the cylinder of radius {dom.radius}")
     else:
         box[P.LATERAL] = P.LATERAL_PERIODIC
-        if dom.size is not None:
-            lx, ly = dom.size
-        elif isinstance(cfg.sample, LatticeSample):
-            pitch = 2 * cfg.sample.radius + cfg.sample.gap
-            lx, ly = cfg.sample.nx * pitch, cfg.sample.ny * pitch
-        else:
-            raise ConfigError("invalid configuration:\n  domain.size: required for a periodic "
-                              "domain unless the sample is a lattice")
-        box[P.LX], box[P.LY] = lx, ly
+        box[P.LX], box[P.LY] = periodic_size(cfg)
     bottom = dom.bottom if dom.bottom is not None else float(np.min(x[:, 2] - r))
-    top = dom.top if dom.top is not None else float(np.max(x[:, 2] + r))
+    if dom.top is not None:
+        top = dom.top
+    elif top is None:
+        top = float(np.max(x[:, 2] + r))
     if not top > bottom:
         raise ConfigError(f"invalid configuration:\n  domain.top: must lie above domain.bottom "
                           f"(got bottom {bottom}, top {top})")
     box[P.ZBOT], box[P.ZTOP] = bottom, top
     box[P.AREA] = top_area(box)
     return box
+
+
+def periodic_size(cfg: Config) -> tuple[float, float]:
+    dom = cfg.domain
+    if dom.size is not None:
+        return dom.size
+    if isinstance(cfg.sample, LatticeSample):
+        pitch = 2 * cfg.sample.radius + cfg.sample.gap
+        return cfg.sample.nx * pitch, cfg.sample.ny * pitch
+    raise ConfigError("invalid configuration:\n  domain.size: required for a periodic "
+                      "domain unless the sample is a lattice")
 
 
 @dataclass
@@ -109,24 +138,71 @@ class Summary:
     coordination: float
     wall_seconds: float
     status: str = "complete"
+    cycles: list = field(default_factory=list)
 
     def line(self) -> str:
         rate = self.steps / self.wall_seconds if self.wall_seconds > 0 else float("nan")
-        return (f"{self.status}: {self.steps} steps, model time {self.model_time:.6g} s, "
-                f"porosity {100 * self.porosity:.3f} %, wall stress {self.wall_stress:.6g} Pa, "
-                f"coordination {self.coordination:.3f}, {self.wall_seconds:.1f} s wall "
-                f"({rate:.0f} steps/s)")
+        out = (f"{self.status}: {self.steps} steps, model time {self.model_time:.6g} s, "
+               f"porosity {100 * self.porosity:.3f} %, wall stress {self.wall_stress:.6g} Pa, "
+               f"coordination {self.coordination:.3f}, {self.wall_seconds:.1f} s wall "
+               f"({rate:.0f} steps/s)")
+        if self.cycles:
+            out += "; porosity after each cycle: " + ", ".join(
+                f"{100 * p:.3f}" for p in self.cycles) + " %"
+        return out
+
+
+@dataclass
+class Progress:
+    """Where a run stands; saved in checkpoints (JSON)."""
+
+    phase: int = 0
+    started: bool = False
+    phase_steps: int = 0
+    phase_t0: float = 0.0
+    h_start: float = 0.0
+    last_sample: list | None = None  # [time, strain] of the last sample
+    next_porosity_snapshot: float | None = None
+    cycle: int = 0
+    stage: str = "up"
+    cycle_porosity: list = field(default_factory=list)
+    done: bool = False
+
+
+def _starting_state(cfg: Config) -> State:
+    """The state saved by an earlier run, for ``[sample] source = "checkpoint"``."""
+    from ipsdem.io.checkpoint import read_checkpoint
+
+    path = Path(cfg.sample.path)
+    if not path.name.endswith(".checkpoint.h5"):
+        path = checkpoint_path(path)
+    st = read_checkpoint(path).state
+    lateral = P.LATERAL_CYLINDER if isinstance(cfg.domain, CylinderDomain) else P.LATERAL_PERIODIC
+    if int(st.box[P.LATERAL]) != lateral:
+        raise ConfigError("invalid configuration:\n  domain.lateral: differs from the lateral "
+                          f"boundary of the saved state in {path}")
+    return st
 
 
 class Simulation:
     """Builds the state from a :class:`~ipsdem.config.Config` and runs its phases."""
 
-    def __init__(self, cfg: Config):
+    def __init__(self, cfg: Config, checkpoint: Checkpoint | None = None):
         self.cfg = cfg
         if cfg.run.threads:
             numba.set_num_threads(min(cfg.run.threads, numba.config.NUMBA_NUM_THREADS))
-        x, r = make_sample(cfg.sample, centred=isinstance(cfg.domain, CylinderDomain))
-        box = build_box(cfg, x, r)
+        self.rng = np.random.default_rng(cfg.run.seed)
+        self.phase_names = [p.name or f"{k}:{p.kind}" for k, p in enumerate(cfg.phase)]
+        if checkpoint is not None:
+            self._restore(checkpoint)
+            return
+        start = None
+        if isinstance(cfg.sample, CheckpointSample):
+            start = _starting_state(cfg)
+            x, r, box = start.x, start.r, start.box.copy()
+        else:
+            x, r, top = make_sample(cfg, self.rng)
+            box = build_box(cfg, x, r, top)
         self.derived = d = Derived.from_config(cfg, r, float(box[P.ZTOP] - box[P.ZBOT]))
         check_geometry(cfg, float(r.max()), d.skin)
         par = P.empty_par()
@@ -141,30 +217,60 @@ class Simulation:
         par[P.SKIN] = d.skin
         par[P.MAX_SPEED] = cfg.run.max_speed or 0.1 * d.r_min / d.dt
         par[P.MAX_OVERLAP] = cfg.run.max_overlap
-        self.state = State.create(x, r, mat.density, par, box)
+        if start is None:
+            self.state = State.create(x, r, mat.density, par, box)
+        else:
+            self.state = start.continued(par, mat.density)
         self.h0 = obs.height(self.state)
-        self.phase_names = [p.name or f"{k}:{p.kind}" for k, p in enumerate(cfg.phase)]
-        self._last = None  # (time, strain) of the last sample
+        self.progress = Progress()
         self.scaling = Scaling(cfg, d, self.state)
+
+    def _restore(self, ck: Checkpoint) -> None:
+        st = ck.state
+        st.update_masses()
+        self.state = st
+        pr = ck.progress
+        self.derived = Derived(**pr["derived"])
+        self.h0 = pr["h0"]
+        self.progress = Progress(**pr["progress"])
+        self.scaling = Scaling(self.cfg, self.derived, st, restore=pr["scaling"])
+        self.rng.bit_generator.state = pr["rng"]
+
+    def progress_dict(self) -> dict:
+        return {
+            "derived": asdict(self.derived),
+            "h0": self.h0,
+            "progress": asdict(self.progress),
+            "scaling": self.scaling.to_dict(),
+            "rng": self.rng.bit_generator.state,
+            "nsnap": self.writer.nsnap if getattr(self, "writer", None) is not None else 0,
+        }
 
     # -- phases --------------------------------------------------------------
     def apply_phase(self, phase: Phase) -> None:
         """Set the parameters and the top plane's mode for ``phase``."""
         st, cfg, d = self.state, self.cfg, self.derived
-        st.par[P.MU] = cfg.material.friction if phase.friction is None else phase.friction
+        mat = cfg.material
+        st.par[P.MU] = mat.friction if phase.friction is None else phase.friction
         st.par[P.MUW] = cfg.walls.friction if phase.wall_friction is None else phase.wall_friction
-        st.par[P.GRAVITY] = phase.gravity
-        st.par[P.DAMPING] = phase.damping
+        st.par[P.KN] = phase.normal_stiffness or mat.normal_stiffness
+        st.par[P.KS] = (phase.shear_stiffness or mat.shear_stiffness or phase.normal_stiffness
+                        or mat.normal_stiffness)
+        st.par[P.GRAVITY] = phase.gravity_value
+        st.par[P.DAMPING] = phase.damping_value
         box = st.box
-        if phase.kind in ("load", "hold"):
+        if phase.kind in SERVO_KINDS:
             if int(box[P.TOP_MODE]) != P.TOP_SERVO:
                 box[P.VFF] = 0.0
             box[P.TOP_MODE] = P.TOP_SERVO
-            box[P.SIGMA_TARGET] = phase.stress
+            target = phase.stress * (phase.high if phase.kind == "cycle" else 1.0)
+            box[P.SIGMA_TARGET] = target
             box[P.GAIN] = d.gain
             box[P.VMAX] = cfg.servo.max_speed or self.default_max_speed(phase.stress)
             # the integral part tracks creep; loading stays purely proportional
             box[P.INTEGRAL_STEPS] = d.integral_steps if phase.kind == "hold" else 0.0
+            if phase.approach:
+                self.approach()
         elif phase.kind == "move":
             box[P.TOP_MODE] = P.TOP_VELOCITY
             box[P.VTOP] = phase.velocity
@@ -173,6 +279,13 @@ class Simulation:
             box[P.VTOP] = 0.0
         st.evaluate()
         self.scaling.start_phase(phase, obs.wall_stress(st))
+
+    def approach(self) -> None:
+        """Lower a top plane that touches no sphere onto the highest sphere's top."""
+        st = self.state
+        top = float(np.max(st.x[:, 2] + st.r))
+        if not np.any(st.wfn[:, P.WALL_TOP] > 0) and st.box[P.ZTOP] > top:
+            st.box[P.ZTOP] = top
 
     def default_max_speed(self, stress: float) -> float:
         """Servo speed limit (derived): the wall speed ``v`` whose impact overlap
@@ -184,11 +297,12 @@ class Simulation:
     def record(self, phase_index: int) -> dict:
         st = self.state
         strain = (self.h0 - obs.height(st)) / self.h0
-        if self._last is None or st.time <= self._last[0]:
+        last = self.progress.last_sample
+        if last is None or st.time <= last[0]:
             rate = -st.box[P.VTOP] / self.h0
         else:
-            rate = (strain - self._last[1]) / (st.time - self._last[0])
-        self._last = (st.time, strain)
+            rate = (strain - last[1]) / (st.time - last[0])
+        self.progress.last_sample = [st.time, strain]
         omega, mean_stress = obs.contact_stress_measures(st)
         return self.scaling.columns(rate) | {
             "omega": omega,
@@ -211,40 +325,81 @@ class Simulation:
                  "phase": phase_index}
         writer.snapshot(particles, obs.contacts(st), attrs)
 
+    @property
+    def columns(self) -> tuple[str, ...]:
+        return TIMESERIES + self.scaling.names
+
     # -- the run -------------------------------------------------------------
-    def run(self, results: str | Path | None = None, progress: bool = True) -> Summary:
-        """Run every phase in order; write results to ``results`` if given."""
-        writer = (ResultsWriter(results, self.cfg.to_toml(), self.phase_names,
-                                TIMESERIES + self.scaling.names)
-                  if results is not None else None)
+    def run(self, results: str | Path | None = None, progress: bool = True,
+            writer: ResultsWriter | None = None) -> Summary:
+        """Run the phases (from where the run stands); write results to ``results``."""
+        if writer is None and results is not None:
+            writer = ResultsWriter(results, self.cfg.to_toml(), self.phase_names, self.columns)
+        self.writer = writer
+        self.ckpt = checkpoint_path(writer.path) if writer is not None else None
+        self._last_ckpt_wall = wallclock.monotonic()
+        self._stop = False
         start = wallclock.perf_counter()
         status = "complete"
+        previous = self._catch_interrupt()
         try:
-            for k, phase in enumerate(self.cfg.phase):
-                self.run_phase(k, phase, writer, progress)
-        except KeyboardInterrupt:
+            while self.progress.phase < len(self.cfg.phase):
+                self.run_phase(self.progress.phase, progress)
+        except Interrupted:
             status = "interrupted"
             raise
-        except Exception:
+        except BaseException:
             status = "failed"
             raise
         finally:
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
             if writer is not None:
                 writer.close(status)
         st = self.state
         return Summary(steps=st.step, model_time=st.time, porosity=obs.porosity(st),
                        wall_stress=obs.wall_stress(st), coordination=obs.coordination(st),
-                       wall_seconds=wallclock.perf_counter() - start, status=status)
+                       wall_seconds=wallclock.perf_counter() - start, status=status,
+                       cycles=list(self.progress.cycle_porosity))
 
-    def phase_done(self, phase: Phase, steps: int, h_start: float) -> bool:
-        st, u = self.state, phase.until
+    def _catch_interrupt(self):
+        """Ctrl-C sets a flag; the loop then checkpoints and stops between chunks."""
+        if threading.current_thread() is not threading.main_thread():
+            return None
+
+        def handler(signum, frame):
+            if self._stop:  # a second Ctrl-C: stop at once
+                raise KeyboardInterrupt
+            self._stop = True
+
+        return signal.signal(signal.SIGINT, handler)
+
+    def checkpoint(self) -> None:
+        if self.writer is None:
+            return
+        write_checkpoint(self.ckpt, self.state, self.progress_dict(), self.cfg.to_toml(),
+                         self.writer.arrays("timeseries"), self.writer.arrays("cycles"))
+        self._last_ckpt_wall = wallclock.monotonic()
+
+    def phase_done(self, phase: Phase) -> bool:
+        st, u, pr = self.state, phase.until, self.progress
+        if pr.done:
+            return True
+        if phase.kind == "settle":
+            ke = obs.kinetic_energy(st) / st.n
+            if ke < phase.tolerance_value * self.derived.m_mean * phase.gravity_value * 2 * \
+                    self.derived.r_mean:
+                return True
+        if u is None:
+            return False
+        steps = pr.phase_steps
         if u.steps is not None and steps >= u.steps:
             return True
         if u.time is not None and steps * st.par[P.DT] >= u.time * (1 - 1e-12):
             return True
         if u.time_star is not None and self.scaling.phase_time_star >= u.time_star:
             return True
-        if u.strain is not None and abs(h_start - obs.height(st)) / h_start >= u.strain:
+        if u.strain is not None and abs(pr.h_start - obs.height(st)) / pr.h_start >= u.strain:
             return True
         if u.porosity is not None and obs.porosity(st) <= u.porosity:
             return True
@@ -252,49 +407,130 @@ class Simulation:
             return True
         return False
 
-    def run_phase(self, k: int, phase: Phase, writer: ResultsWriter | None, progress: bool):
+    def _cycle_step(self, k: int, phase: Phase) -> None:
+        """Load cycling: high, then low, then record the porosity (paper section 3.3)."""
+        st, pr = self.state, self.progress
+        if st.info[INFO_SERVO_ERR] >= phase.settle_tolerance:
+            return
+        if pr.stage == "up":
+            pr.stage = "down"
+            st.box[P.SIGMA_TARGET] = phase.low * phase.stress
+            return
+        phi = obs.porosity(st)
+        pr.cycle_porosity.append(phi)
+        pr.cycle += 1
+        if self.writer is not None:
+            self.writer.cycle({"phase": k, "cycle": pr.cycle, "porosity": phi, "time": st.time})
+        changed = (abs(pr.cycle_porosity[-1] - pr.cycle_porosity[-2])
+                   if len(pr.cycle_porosity) >= 2 else float("inf"))
+        if changed < phase.tolerance_value or pr.cycle >= phase.max_cycles:
+            pr.done = True
+        else:
+            pr.stage = "up"
+            st.box[P.SIGMA_TARGET] = phase.high * phase.stress
+
+    def _chunk(self, phase: Phase, total: int | None) -> int:
         st, out = self.state, self.cfg.output
-        self.apply_phase(phase)
+        n = min(phase.check_every, out.sample_every - st.step % out.sample_every)
+        if out.snapshot_every:
+            n = min(n, out.snapshot_every - st.step % out.snapshot_every)
+        if out.checkpoint_every:
+            n = min(n, out.checkpoint_every - st.step % out.checkpoint_every)
+        if total is not None:
+            n = min(n, total - self.progress.phase_steps)
+        return n
+
+    def run_phase(self, k: int, progress: bool) -> None:
+        st, out, pr, writer = self.state, self.cfg.output, self.progress, self.writer
+        phase = self.cfg.phase[k]
+        if not pr.started:
+            self.apply_phase(phase)
+            pr.started, pr.phase_steps, pr.phase_t0 = True, 0, st.time
+            pr.h_start = obs.height(st)
+            pr.cycle, pr.stage, pr.cycle_porosity, pr.done = 0, "up", [], False
+            if out.snapshot_porosity is not None and pr.next_porosity_snapshot is None:
+                step = out.snapshot_porosity
+                pr.next_porosity_snapshot = math.floor(obs.porosity(st) / step) * step
+            if writer is not None and st.step == 0:
+                writer.append(self.record(k))
         dt = st.par[P.DT]
-        t0 = st.time
-        h_start = obs.height(st)
-        if writer is not None and st.step == 0:
-            writer.append(self.record(k))
-        total = phase.until.steps
-        if phase.until.time is not None:
+        total = phase.until.steps if phase.until is not None else None
+        if phase.until is not None and phase.until.time is not None:
             n_time = math.ceil(phase.until.time / dt - 1e-9)
             total = n_time if total is None else min(total, n_time)
-        bar = tqdm(total=total, desc=self.phase_names[k], unit="step", disable=not progress,
-                   dynamic_ncols=True, leave=True)
-        steps = 0
+        bar = tqdm(total=total, initial=pr.phase_steps, desc=self.phase_names[k], unit="step",
+                   disable=not progress, dynamic_ncols=True, leave=True)
         try:
             while True:
-                n = phase.check_every
-                n = min(n, out.sample_every - st.step % out.sample_every)
-                if out.snapshot_every:
-                    n = min(n, out.snapshot_every - st.step % out.snapshot_every)
-                if total is not None:
-                    n = min(n, total - steps)
+                n = self._chunk(phase, total)
                 st.info[INFO_SERVO_ERR] = 0.0
                 st.advance(n)
-                steps += n
-                st.time = t0 + steps * dt
+                pr.phase_steps += n
+                st.time = pr.phase_t0 + pr.phase_steps * dt
                 self.scaling.after_chunk(n)
-                if writer is not None:
-                    if st.step % out.sample_every == 0:
-                        writer.append(self.record(k))
-                    if out.snapshot_every and st.step % out.snapshot_every == 0:
-                        self.snapshot(writer, k)
+                if phase.kind == "cycle":
+                    self._cycle_step(k, phase)
+                self._outputs(k)
                 bar.update(n)
-                if progress and steps % (10 * phase.check_every) < n:
+                if progress and pr.phase_steps % (10 * phase.check_every) < n:
                     bar.set_postfix_str(
                         f"t={st.time:.4g}s phi={100 * obs.porosity(st):.3f}% "
                         f"sigma={obs.wall_stress(st):.4g}Pa", refresh=False)
-                if self.phase_done(phase, steps, h_start):
+                if self.phase_done(phase):
                     break
+                if self._stop:
+                    self.checkpoint()
+                    raise Interrupted(f"interrupted in phase '{self.phase_names[k]}' at step "
+                                      f"{st.step}; resume with: ipsdem resume RESULTS.h5")
+                self._maybe_checkpoint()
         finally:
             bar.close()
         if writer is not None:
             if st.step % out.sample_every != 0:
                 writer.append(self.record(k))
             self.snapshot(writer, k)
+        pr.phase += 1
+        pr.started = False
+        self.checkpoint()
+
+    def _outputs(self, k: int) -> None:
+        st, out, pr, writer = self.state, self.cfg.output, self.progress, self.writer
+        if writer is None:
+            return
+        if st.step % out.sample_every == 0:
+            writer.append(self.record(k))
+        snap = bool(out.snapshot_every) and st.step % out.snapshot_every == 0
+        if pr.next_porosity_snapshot is not None and obs.porosity(st) <= pr.next_porosity_snapshot:
+            snap = True
+            while obs.porosity(st) <= pr.next_porosity_snapshot:
+                pr.next_porosity_snapshot -= out.snapshot_porosity
+        if snap:
+            self.snapshot(writer, k)
+
+    def _maybe_checkpoint(self) -> None:
+        out, st = self.cfg.output, self.state
+        if out.checkpoint_every and st.step % out.checkpoint_every == 0:
+            self.checkpoint()
+        elif out.checkpoint_minutes and (wallclock.monotonic() - self._last_ckpt_wall
+                                         >= 60.0 * out.checkpoint_minutes):
+            self.checkpoint()
+
+
+def resume(results: str | Path, progress: bool = True) -> Summary:
+    """Continue the run whose results file is ``results`` from its checkpoint.
+
+    The results file is rebuilt from the checkpoint (time series, cycles and
+    the snapshots taken up to it), then the run goes on exactly as if it had
+    never stopped.
+    """
+    from ipsdem.config import loads_config
+    from ipsdem.io.checkpoint import read_checkpoint
+
+    ck = read_checkpoint(checkpoint_path(results))
+    cfg = loads_config(ck.config)
+    sim = Simulation(cfg, checkpoint=ck)
+    if sim.progress.phase >= len(cfg.phase):
+        raise ConfigError(f"the run of {results} is already complete; nothing to resume")
+    writer = ResultsWriter.rebuild(results, ck.config, sim.phase_names, sim.columns,
+                                   ck.timeseries, ck.cycles, ck.progress["nsnap"])
+    return sim.run(writer=writer, progress=progress)

@@ -16,7 +16,18 @@ import numpy as np
 
 from ipsdem import engine
 from ipsdem.neighbors import build_pairs, carry_history
-from ipsdem.params import LATERAL, LATERAL_PERIODIC, LX, LY, NWALL, SKIN
+from ipsdem.params import (
+    LATERAL,
+    LATERAL_PERIODIC,
+    LX,
+    LY,
+    MAX_OVERLAP,
+    MAX_SPEED,
+    NWALL,
+    SKIN,
+    VFF,
+    VTOP,
+)
 
 
 class BlowUpError(RuntimeError):
@@ -69,6 +80,7 @@ class State:
     ws: np.ndarray = None
     wd: np.ndarray = None
     wfn: np.ndarray = None
+    guard: np.ndarray = None
     time: float = 0.0
     step: int = 0
     rebuilds: int = 0
@@ -99,8 +111,27 @@ class State:
         st.ws = np.zeros((n, NWALL, 3))
         st.wd = np.zeros((n, NWALL))
         st.wfn = np.zeros((n, NWALL))
+        st.guard = np.zeros(n)
         st.update_masses()
         st.rebuild(carry=False)
+        st.evaluate()
+        return st
+
+    def continued(self, par, density) -> "State":
+        """This state (positions, velocities, contact history) under new parameters.
+
+        The clock restarts at zero; masses follow the new density.
+        """
+        st = State(**{f: (v.copy() if isinstance(v, np.ndarray) else v)
+                      for f, v in self.__dict__.items()})
+        st.par = np.array(par, dtype=np.float64)
+        st.m = sphere_mass(st.r, density)
+        st.update_masses()
+        st.time, st.step = 0.0, 0
+        st.info = engine.new_info()
+        st.box[VFF] = 0.0  # the old run's servo memory does not carry over
+        st.box[VTOP] = 0.0
+        st.rebuild()
         st.evaluate()
         return st
 
@@ -146,7 +177,7 @@ class State:
             self.x, self.v, self.w, self.f, self.t, self.r, self.m,
             self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_idx,
             self.hs, self.hd, self.pF, self.pC, self.pl, self.pfn, self.parea,
-            self.ws, self.wd, self.wfn, self.par, self.box,
+            self.ws, self.wd, self.wfn, self.par, self.box, self.guard,
         )
 
     def advance(self, nsteps: int) -> None:
@@ -165,17 +196,23 @@ class State:
                 self.r, self.m, self.inv_m, self.inv_i,
                 self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_idx,
                 self.hs, self.hd, self.pF, self.pC, self.pl, self.pfn, self.parea,
-                self.ws, self.wd, self.wfn, self.par, self.box, info,
+                self.ws, self.wd, self.wfn, self.par, self.box, self.guard, info,
             )
             done += k
             self.step += k
             if info[engine.INFO_BLOWUP]:
                 p = int(info[engine.INFO_PARTICLE])
+                if info[engine.INFO_BLOWUP] == 2.0:
+                    what = (f"an elastic overlap of {self.guard[p]:.3g} of its radius (limit "
+                            f"run.max_overlap = {self.par[MAX_OVERLAP]:.3g})")
+                else:
+                    what = (f"speed {np.linalg.norm(self.v[p]):.3g} m/s (limit run.max_speed = "
+                            f"{self.par[MAX_SPEED]:.3g})")
                 raise BlowUpError(
-                    f"numerical blow-up at step {self.step}: particle {p} has speed "
-                    f"{np.linalg.norm(self.v[p]):.3g} m/s at position {self.x[p].tolist()}; "
-                    "likely causes: time step too large for the stiffness (lower "
-                    "run.dt_factor), stiffness too high, or servo gain / speed too high",
+                    f"numerical blow-up at step {self.step}: particle {p} at "
+                    f"{np.round(self.x[p], 6).tolist()} has {what}; likely causes: a time step "
+                    "too large for the stiffness (lower run.dt_factor), a stiffness too high, "
+                    "or a servo gain or speed too high (servo.gain_factor, servo.max_speed)",
                     step=self.step,
                     particle=p,
                 )

@@ -9,13 +9,15 @@ Layout::
         position, radius, velocity             (particles)
         i, j, normal_force, tangential_force,  (sphere-sphere contacts)
         overlap, dissolved_overlap, contact_area
+    /cycles/<name>          one row per load cycle: phase, cycle, porosity, time
 
 The file is flushed after every sample, so a crash loses at most the
-samples not yet taken.
+samples not yet taken; a resumed run rebuilds it from its checkpoint.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,6 +42,7 @@ TIMESERIES = (
 # added by ipsdem.scaling: time_star, axial_strain_rate_star, z_model
 # (and time_real, axial_strain_rate_real when [pressure_solution.real] is given)
 
+CYCLES = ("phase", "cycle", "porosity", "time")
 SNAPSHOT_PARTICLES = ("position", "radius", "velocity")
 SNAPSHOT_CONTACTS = ("i", "j", "normal_force", "tangential_force", "overlap",
                      "dissolved_overlap", "contact_area")
@@ -65,21 +68,72 @@ class ResultsWriter:
         self.h5.attrs["phase_names"] = np.array(phase_names, dtype=h5py.string_dtype())
         self.h5.attrs["status"] = "running"
         self.columns = columns
-        ts = self.h5.create_group("timeseries")
-        for name in columns:
-            dtype = np.int64 if name in ("step", "phase") else np.float64
-            ts.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(1024,))
+        for group, names in (("timeseries", columns), ("cycles", CYCLES)):
+            g = self.h5.create_group(group)
+            for name in names:
+                dtype = np.int64 if name in ("step", "phase", "cycle") else np.float64
+                g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(1024,))
         self.h5.create_group("snapshots")
         self.nsnap = 0
 
-    def append(self, record: dict) -> None:
-        ts = self.h5["timeseries"]
-        for name in self.columns:
-            ds = ts[name]
+    @classmethod
+    def rebuild(cls, path: str | Path, config_toml: str, phase_names: list[str],
+                columns: tuple[str, ...], timeseries: dict, cycles: dict,
+                nsnap: int) -> "ResultsWriter":
+        """A results file holding exactly what a checkpoint knows, to continue writing.
+
+        Time series and cycles come from the checkpoint; the first ``nsnap``
+        snapshots are copied from the existing file when it is readable.  The
+        new file replaces the old one only once it is complete.
+        """
+        path = Path(path)
+        tmp = path.with_name(path.name + ".resume.tmp")
+        writer = cls(tmp, config_toml, phase_names, columns)
+        for group, data in (("timeseries", timeseries), ("cycles", cycles)):
+            for name, arr in data.items():
+                ds = writer.h5[group][name]
+                ds.resize((len(arr),))
+                ds[:] = arr
+        copied = 0
+        try:
+            with h5py.File(path, "r") as old:
+                for k in range(nsnap):
+                    old.copy(old["snapshots"][str(k)], writer.h5["snapshots"], name=str(k))
+                    copied += 1
+        except (OSError, KeyError):
+            pass  # an unreadable old file: its snapshots are lost, the rest is rebuilt
+        writer.nsnap = copied
+        writer.lost_snapshots = nsnap - copied
+        writer.h5.close()
+        os.replace(tmp, path)
+        writer.path = path
+        writer.h5 = h5py.File(path, "a")
+        writer.h5.attrs["status"] = "running"
+        return writer
+
+    def arrays(self, group: str) -> dict[str, np.ndarray]:
+        return {name: ds[()] for name, ds in self.h5[group].items()}
+
+    def cycle(self, record: dict) -> None:
+        g = self.h5["cycles"]
+        for name in CYCLES:
+            ds = g[name]
             n = ds.shape[0]
             ds.resize((n + 1,))
             ds[n] = record[name]
         self.h5.flush()
+
+    def append(self, record: dict) -> None:
+        ts = self.h5["timeseries"]
+        try:
+            for name in self.columns:
+                ds = ts[name]
+                n = ds.shape[0]
+                ds.resize((n + 1,))
+                ds[n] = record[name]
+            self.h5.flush()
+        except OSError as err:
+            raise ResultsError(f"cannot write results to {self.path}: {err}") from None
 
     def snapshot(self, particles: dict, contacts: dict, attrs: dict) -> None:
         g = self.h5["snapshots"].create_group(str(self.nsnap))
@@ -115,6 +169,7 @@ class Results:
     phase_names: list[str]
     timeseries: dict[str, np.ndarray]
     snapshots: list[dict] = field(default_factory=list)
+    cycles: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.timeseries[name]
@@ -142,6 +197,7 @@ def read_results(path: str | Path) -> Results:
             snap.update({k: v.item() if hasattr(v, "item") else v for k, v in g.attrs.items()})
             snaps.append(snap)
         names = [n.decode() if isinstance(n, bytes) else str(n) for n in h5.attrs["phase_names"]]
+        cycles = {n: ds[()] for n, ds in h5["cycles"].items()} if "cycles" in h5 else {}
         return Results(
             path=path,
             config=str(h5.attrs["config"]),
@@ -150,4 +206,5 @@ def read_results(path: str | Path) -> Results:
             phase_names=names,
             timeseries=ts,
             snapshots=snaps,
+            cycles=cycles,
         )

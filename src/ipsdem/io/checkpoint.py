@@ -1,0 +1,103 @@
+"""Checkpoints: everything needed to continue a run bit for bit, written atomically.
+
+A checkpoint is one HDF5 file beside the results file (``RUN.h5`` ->
+``RUN.checkpoint.h5``) holding the complete :class:`~ipsdem.state.State`
+(particles, neighbour list, contact and wall history, packed parameters and
+boundary state), the run's progress (phase, steps in the phase, controller
+and scaling state, random generator state) as JSON, and a copy of the time
+series and cycle table written so far.  It is written to a temporary file
+that then replaces the old checkpoint, so a crash while writing leaves the
+previous checkpoint intact.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ipsdem import __version__
+from ipsdem.io.results import ResultsError
+from ipsdem.state import State
+
+_SCALARS = ("time", "step", "rebuilds")
+
+
+def checkpoint_path(results_path: str | Path) -> Path:
+    p = Path(results_path)
+    return p.with_name(p.stem + ".checkpoint.h5")
+
+
+@dataclass
+class Checkpoint:
+    state: State
+    progress: dict
+    config: str
+    version: str
+    timeseries: dict[str, np.ndarray]
+    cycles: dict[str, np.ndarray]
+
+
+def _state_arrays(state: State) -> dict[str, np.ndarray]:
+    return {f.name: getattr(state, f.name) for f in fields(state)
+            if isinstance(getattr(state, f.name), np.ndarray)}
+
+
+def write_checkpoint(path: str | Path, state: State, progress: dict, config: str,
+                     timeseries: dict[str, np.ndarray], cycles: dict[str, np.ndarray]) -> None:
+    """Write a checkpoint atomically (temporary file, then rename)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with h5py.File(tmp, "w") as h5:
+            h5.attrs["ipsdem_version"] = __version__
+            h5.attrs["config"] = config
+            h5.attrs["progress"] = json.dumps(progress)
+            for name in _SCALARS:
+                h5.attrs[name] = getattr(state, name)
+            g = h5.create_group("state")
+            for name, arr in _state_arrays(state).items():
+                g.create_dataset(name, data=arr)
+            ts = h5.create_group("timeseries")
+            for name, arr in timeseries.items():
+                ts.create_dataset(name, data=arr)
+            cy = h5.create_group("cycles")
+            for name, arr in cycles.items():
+                cy.create_dataset(name, data=arr)
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise ResultsError(f"cannot write checkpoint {path}: {err} (the previous checkpoint, "
+                           "if any, is kept)") from None
+
+
+def read_checkpoint(path: str | Path) -> Checkpoint:
+    """Read a checkpoint; a clear :class:`ResultsError` if it is missing, corrupt or foreign."""
+    path = Path(path)
+    if not path.exists():
+        raise ResultsError(f"no checkpoint {path}: the run cannot be resumed")
+    try:
+        with h5py.File(path, "r") as h5:
+            version = str(h5.attrs["ipsdem_version"])
+            if version.split(".")[:2] != __version__.split(".")[:2]:
+                raise ResultsError(f"checkpoint {path} was written by ipsdem {version}; this is "
+                                   f"ipsdem {__version__}, which cannot continue it bit for bit")
+            arrays = {name: ds[()] for name, ds in h5["state"].items()}
+            scalars = {name: h5.attrs[name].item() for name in _SCALARS}
+            state = State(**arrays, **scalars)
+            return Checkpoint(
+                state=state,
+                progress=json.loads(h5.attrs["progress"]),
+                config=str(h5.attrs["config"]),
+                version=version,
+                timeseries={n: ds[()] for n, ds in h5["timeseries"].items()},
+                cycles={n: ds[()] for n, ds in h5["cycles"].items()},
+            )
+    except ResultsError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError) as err:
+        raise ResultsError(f"checkpoint {path} is unreadable or incomplete: {err}") from None

@@ -1,0 +1,229 @@
+"""Checkpoints, resume after SIGKILL or Ctrl-C, and failure handling."""
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import ipsdem
+from ipsdem import params as P
+from ipsdem.cli import main
+from ipsdem.config import ConfigError, loads_config
+from ipsdem.io import checkpoint as ckmod
+from ipsdem.io.checkpoint import checkpoint_path, read_checkpoint, write_checkpoint
+from ipsdem.io.results import ResultsError
+from ipsdem.simulation import Simulation, resume
+from ipsdem.state import BlowUpError
+
+RUN = """
+[sample]
+source = "lattice"
+nx = 4
+ny = 4
+nz = 6
+radius = 1.0
+[domain]
+lateral = "periodic"
+[pressure_solution]
+z = 1e-11
+scaling = "adaptive"
+[[phase]]
+kind = "load"
+stress = 1e6
+damping = 0.1
+until = {{ settled = 1e-6, steps = 50000 }}
+[[phase]]
+kind = "hold"
+stress = 1e6
+pressure_solution = true
+until = {{ steps = {steps} }}
+[output]
+sample_every = 100
+snapshot_every = 10000
+checkpoint_every = 5000
+"""
+
+
+def assert_same_results(a_path, b_path):
+    a, b = ipsdem.read_results(a_path), ipsdem.read_results(b_path)
+    assert a.status == b.status == "complete"
+    assert set(a.timeseries) == set(b.timeseries)
+    for name in a.timeseries:
+        assert np.array_equal(a[name], b[name], equal_nan=True), name
+    assert len(a.snapshots) == len(b.snapshots)
+    for sa, sb in zip(a.snapshots, b.snapshots):
+        for name, value in sa.items():
+            assert np.array_equal(value, sb[name]), name
+
+
+def cli(*args):
+    return [sys.executable, "-m", "ipsdem.cli", *args]
+
+
+def wait_for_checkpoint(path, proc, phase=1, timeout=240):
+    """Wait until the run's checkpoint is in ``phase`` part way (not at its start)."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        assert proc.poll() is None, "the run ended before it could be stopped"
+        try:
+            with h5py.File(path, "r") as h5:
+                pr = json.loads(h5.attrs["progress"])["progress"]
+            if pr["phase"] == phase and pr["started"] and pr["phase_steps"] > 0:
+                return pr
+        except (OSError, KeyError):
+            pass
+        time.sleep(0.05)
+    raise AssertionError("no mid-phase checkpoint appeared")
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ref")
+    (d / "run.toml").write_text(RUN.format(steps=120000))
+    Simulation(loads_config(RUN.format(steps=120000))).run(d / "ref.h5", progress=False)
+    return d
+
+
+def test_sigkill_mid_phase_then_resume_is_bitwise_identical(reference, tmp_path):
+    out = tmp_path / "killed.h5"
+    proc = subprocess.Popen(cli("run", str(reference / "run.toml"), "-o", str(out), "-q"),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    pr = wait_for_checkpoint(checkpoint_path(out), proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert pr["phase_steps"] < 120000
+    result = CliRunner().invoke(main, ["resume", str(out), "-q"])
+    assert result.exit_code == 0, result.output
+    assert_same_results(reference / "ref.h5", out)
+
+
+def test_ctrl_c_writes_checkpoint_and_exits_cleanly(reference, tmp_path):
+    out = tmp_path / "stopped.h5"
+    proc = subprocess.Popen(cli("run", str(reference / "run.toml"), "-o", str(out), "-q"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_for_checkpoint(checkpoint_path(out), proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "ipsdem resume" in err and "Traceback" not in err
+    assert ipsdem.read_results(out).status == "interrupted"
+    ck = read_checkpoint(checkpoint_path(out))
+    assert ck.progress["progress"]["phase"] == 1
+    resume(out, progress=False)
+    assert_same_results(reference / "ref.h5", out)
+
+
+def test_resume_refuses_complete_missing_corrupt_and_foreign(tmp_path):
+    out = tmp_path / "r.h5"
+    Simulation(loads_config(RUN.format(steps=1000))).run(out, progress=False)
+    with pytest.raises(ConfigError, match="already complete"):
+        resume(out)
+    with pytest.raises(ResultsError, match="no checkpoint"):
+        resume(tmp_path / "other.h5")
+    ck = checkpoint_path(out)
+    with h5py.File(ck, "a") as h5:
+        h5.attrs["ipsdem_version"] = "0.0.1"
+    with pytest.raises(ResultsError, match="written by ipsdem 0.0.1"):
+        resume(out)
+    ck.write_bytes(ck.read_bytes()[:2000])
+    with pytest.raises(ResultsError, match="unreadable"):
+        resume(out)
+
+
+def test_run_does_not_overwrite_results(tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(RUN.format(steps=100))
+    out = tmp_path / "r.h5"
+    out.write_text("precious")
+    result = CliRunner().invoke(main, ["run", str(cfg), "-o", str(out), "-q"])
+    assert result.exit_code != 0 and "exists" in result.output
+    assert out.read_text() == "precious"
+    result = CliRunner().invoke(main, ["run", str(cfg), "-o", str(out), "-q", "--overwrite"])
+    assert result.exit_code == 0, result.output
+
+
+def test_failed_checkpoint_write_keeps_the_previous_one(tmp_path, monkeypatch):
+    sim = Simulation(loads_config(RUN.format(steps=100)))
+    path = tmp_path / "c.checkpoint.h5"
+    write_checkpoint(path, sim.state, {"n": 1}, "config", {}, {})
+    before = path.read_bytes()
+
+    class FullDisk:
+        def __init__(self, *a, **k):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(ckmod.h5py, "File", FullDisk)
+    with pytest.raises(ResultsError, match="No space left.*previous checkpoint"):
+        write_checkpoint(path, sim.state, {"n": 2}, "config", {}, {})
+    assert path.read_bytes() == before
+    assert not path.with_name(path.name + ".tmp").exists()
+
+
+def test_blow_up_names_step_particle_and_cause_and_keeps_checkpoint(tmp_path):
+    text = RUN.format(steps=10).replace("""[[phase]]
+kind = "hold"
+stress = 1e6
+pressure_solution = true
+until = { steps = 10 }""", """[[phase]]
+kind = "move"
+velocity = -2000.0
+until = { steps = 5000 }""")
+    out = tmp_path / "b.h5"
+    with pytest.raises(BlowUpError) as info:
+        Simulation(loads_config(text)).run(out, progress=False)
+    msg = str(info.value)
+    assert "step" in msg and "particle" in msg and "time step" in msg and "servo" in msg
+    assert info.value.step > 0
+    res = ipsdem.read_results(out)
+    assert res.status == "failed" and len(res["time"]) > 0
+    # the last good checkpoint (end of the load phase) is kept
+    ck = read_checkpoint(checkpoint_path(out))
+    assert ck.progress["progress"]["phase"] == 1 and not ck.progress["progress"]["started"]
+
+
+def test_same_seed_same_results(tmp_path):
+    for name in ("a", "b"):
+        Simulation(loads_config(RUN.format(steps=3000))).run(tmp_path / f"{name}.h5",
+                                                             progress=False)
+    assert_same_results(tmp_path / "a.h5", tmp_path / "b.h5")
+
+
+def test_start_from_checkpoint_of_another_run(tmp_path):
+    """``source = "checkpoint"``: a new run continues from a saved sample, new phases."""
+    first = tmp_path / "made.h5"
+    Simulation(loads_config(RUN.format(steps=100))).run(first, progress=False)
+    made = read_checkpoint(checkpoint_path(first)).state
+    text = f"""
+[sample]
+source = "checkpoint"
+path = "{first}"
+[domain]
+lateral = "periodic"
+[material]
+friction = 0.1
+[[phase]]
+kind = "hold"
+stress = 1e6
+until = {{ steps = 500 }}
+"""
+    sim = Simulation(loads_config(text))
+    # positions, history and the boundaries (the periodic box, the planes) carry over
+    assert np.array_equal(sim.state.x, made.x) and np.array_equal(sim.state.hs, made.hs)
+    assert np.array_equal(sim.state.box[[P.LX, P.LY, P.ZTOP]], made.box[[P.LX, P.LY, P.ZTOP]])
+    assert sim.state.step == 0 and sim.state.par[P.MU] == 0.1
+    sim.run(progress=False)
+    assert abs(sim.state.box[P.SIGMA_TOP] / 1e6 - 1) < 1e-3
+    with pytest.raises(ConfigError, match="domain.lateral"):
+        Simulation(loads_config(text.replace('lateral = "periodic"',
+                                             'lateral = "cylinder"\nradius = 10.0')))
+    os.remove(checkpoint_path(first))
+    with pytest.raises(ResultsError, match="no checkpoint"):
+        Simulation(loads_config(text))
