@@ -14,20 +14,10 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import tomli_w
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
-PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
-NonNegFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-Fraction = Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False)]
-
-
-class ConfigError(ValueError):
-    """A configuration that cannot be run; the message says which key and why."""
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
+from ipsdem.distributions import DISTRIBUTION_NAMES, RadiusDistribution
+from ipsdem.validation import ConfigError, Fraction, NonNegFloat, PositiveFloat, _Model
 
 # --- sample -----------------------------------------------------------------
 class LatticeSample(_Model):
@@ -59,18 +49,8 @@ class RandomSample(_Model):
 
     source: Literal["random"]
     count: Annotated[int, Field(ge=1)]
-    radius: Any
+    radius: RadiusDistribution
     solid_fraction: Annotated[float, Field(gt=0.0, le=0.4)] = 0.1
-
-    @model_validator(mode="after")
-    def _distribution(self):
-        from pydantic import TypeAdapter
-
-        from ipsdem.distributions import RadiusDistribution
-
-        object.__setattr__(self, "radius",
-                           TypeAdapter(RadiusDistribution).validate_python(self.radius))
-        return self
 
 
 class CheckpointSample(_Model):
@@ -180,11 +160,14 @@ class AdaptiveScaling(_Model):
     over the strong contacts, is held at ``inertial_number``; and no strong
     contact's dissolved overlap grows by more than ``max_growth`` of its elastic
     overlap in one step.  Z drops to these bounds at once and rises by at most the
-    factor ``max_change`` per update.
+    factor ``max_change`` per update.  In servo phases, a relative stress error
+    above ``stress_tolerance`` over the last ``check_every`` steps lowers Z by
+    the ratio of the two (at most fivefold) and stops its rise.
     """
 
-    inertial_number: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-5
+    inertial_number: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-4
     max_growth: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.01
+    stress_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 5e-3
     max_change: Annotated[float, Field(gt=1.0, le=10.0)] = 1.1
     z_min: PositiveFloat | None = None
     z_max: PositiveFloat | None = None
@@ -357,13 +340,16 @@ def _drop_none(obj: Any) -> Any:
     return obj
 
 
+VARIANTS = {"lattice", "file", "random", "checkpoint", "periodic", "cylinder",
+            *DISTRIBUTION_NAMES}
+
+
 def _path(loc: tuple) -> str:
     out = ""
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part in ("lattice", "file", "random", "checkpoint", "periodic", "cylinder",
-                      "constant", "uniform", "gaussian", "lognormal", "powerlaw", "bimodal"):
+        elif part in VARIANTS:
             continue  # pydantic's name for the chosen variant, not a key
         else:
             out += ("." if out else "") + str(part)

@@ -20,7 +20,8 @@ field and the range allowed.  Lengths are in whatever unit the caller uses
 ``lognormal``
     ``ln r`` normal with mean ``ln median`` and standard deviation ``sigma``
     (``median`` > 0, ``sigma`` >= 0), optionally truncated to ``[min, max]``
-    (either or both; a truncated normal in ``ln r``).
+    (either or both; a truncated normal in ``ln r``).  The window must keep at
+    least ``MIN_WINDOW_PROBABILITY`` (1e-12) of the untruncated law.
 ``powerlaw``
     Fractal (truncated Pareto) distribution of dimension ``dimension`` = D > 0:
     the number of grains larger than r goes as ``r^-D`` (pdf ``~ r^(-D-1)``),
@@ -50,7 +51,7 @@ from pydantic import Field, TypeAdapter, ValidationInfo, field_validator, model_
 from scipy import integrate, stats
 from scipy.special import ndtr
 
-from ipsdem.config import NonNegFloat, PositiveFloat, _Model
+from ipsdem.validation import NonNegFloat, PositiveFloat, _Model
 
 # a lognormal truncation window must keep at least this probability of the untruncated law
 MIN_WINDOW_PROBABILITY = 1e-12
@@ -199,6 +200,8 @@ class BimodalDistribution(_Model):
         l3 = self.large**3
         return fv * s3 / (fv * s3 + (1.0 - fv) * l3)
 
+
+DISTRIBUTION_NAMES = ("constant", "uniform", "gaussian", "lognormal", "powerlaw", "bimodal")
 
 RadiusDistribution = Annotated[
     Union[ConstantDistribution, UniformDistribution, GaussianDistribution,
@@ -459,7 +462,7 @@ def mean_volume(dist) -> float:
 
 __all__ = [
     "BimodalDistribution", "ConstantDistribution", "GaussianDistribution",
-    "LognormalDistribution", "PowerLawDistribution", "RadiusDistribution",
+    "LognormalDistribution", "MIN_WINDOW_PROBABILITY", "PowerLawDistribution", "RadiusDistribution",
     "UniformDistribution", "as_distribution", "bounds", "mean_volume", "moments",
     "raw_moment", "sample_radii",
 ]

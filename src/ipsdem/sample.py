@@ -116,16 +116,16 @@ def make_sample(cfg, rng: np.random.Generator):
         r = sample_radii(sample.radius, sample.count, rng)
         dom = cfg.domain
         bottom = dom.bottom if dom.bottom is not None else 0.0
+        if centred:
+            where = {"lateral": "cylinder", "radius": dom.radius}
+        elif dom.size is None:
+            raise ConfigError("invalid configuration:\n  domain.size: required for a random "
+                              "sample in a periodic box")
+        else:
+            where = {"lateral": "periodic", "size": dom.size}
         try:
-            if centred:
-                x, top = random_packing(r, "cylinder", radius=dom.radius, bottom=bottom,
-                                        solid_fraction=sample.solid_fraction, rng=rng)
-            else:
-                if dom.size is None:
-                    raise ConfigError("invalid configuration:\n  domain.size: required for a "
-                                      "random sample in a periodic box")
-                x, top = random_packing(r, "periodic", size=dom.size, bottom=bottom,
-                                        solid_fraction=sample.solid_fraction, rng=rng)
+            x, top = random_packing(r, bottom=bottom, solid_fraction=sample.solid_fraction,
+                                    rng=rng, **where)
         except ValueError as err:
             raise ConfigError(f"invalid configuration:\n  sample: {err}") from None
         return x, r, top

@@ -26,7 +26,10 @@ factor ``max_change`` per update:
 * ``Z_growth = f min(A^2) / (C k dt)`` (diffusion) or ``f min(A) / (C k dt)``
   (interface) keeps the growth of the dissolved overlap per step,
   ``V_ps dt``, below the fraction ``f`` of the elastic overlap ``Fn / k``
-  (derived).
+  (derived);
+* in servo phases, a relative stress error above ``stress_tolerance`` over
+  the last chunk cuts Z by the ratio of tolerance to error (at most fivefold)
+  and stops its rise: the sample is then not following quasi-statically.
 """
 
 from __future__ import annotations
@@ -119,8 +122,16 @@ class Scaling:
         if self.real is not None:
             self.time_real += step_time * self.model_to_real_time()
         if self.adaptive:
-            self.z = self.adaptive_update(self.z)
+            self.z = self.adaptive_update(self.z, self._servo_error())
             self.state.par[P.PS_Z] = self.z
+
+    def _servo_error(self) -> float:
+        """Largest relative stress error of the servo over the last chunk (0 without servo)."""
+        from ipsdem.engine import INFO_SERVO_ERR
+
+        if int(self.state.box[P.TOP_MODE]) != P.TOP_SERVO:
+            return 0.0
+        return float(self.state.info[INFO_SERVO_ERR])
 
     def model_to_real_time(self) -> float:
         """Real seconds per model second: ``(Z / r_min^n) / (Z_real / r_real^n)``."""
@@ -168,6 +179,15 @@ class Scaling:
             target = max(target, a.z_min)
         return target
 
-    def adaptive_update(self, z: float) -> float:
-        """Down to the bound at once (always safe); up by at most ``max_change``."""
-        return float(min(self.adaptive_target(), z * self.cfg.adaptive.max_change))
+    def adaptive_update(self, z: float, servo_error: float = 0.0) -> float:
+        """Down to the bound at once (always safe); up by at most ``max_change``.
+
+        A servo that lags (stress error above ``stress_tolerance``) means the
+        sample is not following quasi-statically: Z then falls by the ratio of
+        tolerance to error, at most fivefold, and does not rise (derived).
+        """
+        a = self.cfg.adaptive
+        if servo_error > a.stress_tolerance:
+            cut = z * max(0.2, a.stress_tolerance / servo_error)
+            return float(min(self.adaptive_target(), cut))
+        return float(min(self.adaptive_target(), z * a.max_change))

@@ -459,7 +459,7 @@ class Simulation:
             n_time = math.ceil(phase.until.time / dt - 1e-9)
             total = n_time if total is None else min(total, n_time)
         bar = tqdm(total=total, initial=pr.phase_steps, desc=self.phase_names[k], unit="step",
-                   disable=not progress, dynamic_ncols=True, leave=True)
+                   disable=not progress, dynamic_ncols=True, leave=True, mininterval=1.0)
         try:
             while True:
                 n = self._chunk(phase, total)
