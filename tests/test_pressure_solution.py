@@ -181,6 +181,7 @@ adaptive = {{ inertial_number = {target} }}
     return e[1:-1], rate[1:-1], rate_star[1:-1], res["wall_stress"][creep][1:-1], res, sim
 
 
+@pytest.mark.slow
 def test_lattice_creep_rate_matches_exact_from_2_to_20_percent(tmp_path):
     """Adaptive Z: rate* against strain matches ``2 C_d / (pi^2 e^2 (2 - e)^2)`` to 1 %.
 
@@ -198,6 +199,7 @@ def test_lattice_creep_rate_matches_exact_from_2_to_20_percent(tmp_path):
     assert z[-1] > 20 * z[1]
 
 
+@pytest.mark.slow
 def test_lattice_creep_fixed_z_matches_exact_rate(tmp_path):
     """Fixed Z, real time: ``de/dt = 2 C_d Z sigma / (pi^2 r^3 e^2 (2 - e)^2)`` to 1 % (2 to 6 %)."""
     z = 1e-11
@@ -212,6 +214,7 @@ def _rate_at(e, rate, e0):
     return float(np.interp(e0, e, rate))
 
 
+@pytest.mark.slow
 def test_lattice_stress_exponent_is_one(tmp_path):
     """Same Z, stresses 0.5 and 2 MPa: log-log slope of rate against stress 1 to 1e-3."""
     runs = {s: lattice_creep(tmp_path, stress=s, strain=0.05)[:2] for s in (0.5e6, 2e6)}
@@ -221,6 +224,7 @@ def test_lattice_stress_exponent_is_one(tmp_path):
         assert math.log(r_hi / r_lo) / math.log(4.0) == pytest.approx(1.0, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_lattice_radius_exponent_is_minus_three(tmp_path):
     """Radii 0.5 and 1 at one stress: rate* is the same, i.e. rate ~ Z sigma r^-3, to 1e-3.
 
@@ -238,6 +242,7 @@ def test_lattice_radius_exponent_is_minus_three(tmp_path):
         assert exponent == pytest.approx(-3.0, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_lattice_interface_law_matches_its_exact_rate(tmp_path):
     """Interface law on the lattice: ``de/dt = 2 C_i Z_i sigma / (pi r e (2 - e))`` to 1 %.
 
@@ -252,6 +257,7 @@ def test_lattice_interface_law_matches_its_exact_rate(tmp_path):
                                rtol=0.01)
 
 
+@pytest.mark.slow
 def test_prefactor_scales_the_rate(tmp_path):
     """Doubling C_d doubles the rate at a given strain (fixed Z), to 1e-3."""
     base = lattice_creep(tmp_path, z=5e-12, strain=0.04)[:2]

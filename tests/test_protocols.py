@@ -74,6 +74,7 @@ def test_random_sample_settles_under_gravity(tmp_path):
     assert 0.3 < phi_pile < 0.5
 
 
+@pytest.mark.slow
 def test_cycling_records_porosity_and_stops_when_it_settles(tmp_path):
     sim = Simulation(make(more=CYCLE.format(tolerance=0.001, max_cycles=6)))
     summary = sim.run(tmp_path / "c.h5", progress=False)
@@ -93,6 +94,7 @@ def test_cycling_records_porosity_and_stops_when_it_settles(tmp_path):
     assert sim.state.box[P.SIGMA_TARGET] == pytest.approx(1e5)
 
 
+@pytest.mark.slow
 def test_cycle_stops_at_max_cycles():
     sim = Simulation(make(more=CYCLE.format(tolerance=1e-12, max_cycles=2)))
     summary = sim.run(progress=False)

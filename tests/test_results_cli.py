@@ -86,9 +86,22 @@ def test_example_check_and_help():
         assert cmd in result.output
 
 
-def test_demo_runs(tmp_path):
+@pytest.mark.slow
+def test_demo_runs_a_pressure_solution_compaction(tmp_path):
+    """The README's main job: settle, load, creep; prints strain rate against porosity."""
     out = tmp_path / "demo.h5"
     result = CliRunner().invoke(main, ["demo", "-o", str(out), "-q"])
     assert result.exit_code == 0, result.output
     res = ipsdem.read_results(out)
-    assert res["wall_stress"][-1] == pytest.approx(1e6, rel=1e-4)
+    creep = res["phase"] == 2
+    assert res.status == "complete" and creep.sum() > 10
+    assert res["porosity"][creep][-1] < res["porosity"][creep][0] - 0.02  # it compacted
+    assert np.median(np.abs(res["wall_stress"][creep] / 1e6 - 1)) < 1e-2  # at 1 MPa
+    lines = result.output.splitlines()
+    head = next(k for k, line in enumerate(lines) if line.startswith("porosity [%]"))
+    rows = [[float(v) for v in line.split()] for line in lines[head + 1:] if line.strip()]
+    assert len(rows) >= 3 and "real rate" in lines[head]
+    rows = np.array(rows)
+    assert np.all(np.isfinite(rows)) and np.all(rows[:, 1:] > 0)
+    assert np.all(np.diff(rows[:, 0]) < 0)  # porosity falls down the table
+    assert rows[-1, 2] < rows[0, 2]  # and rate* with it

@@ -13,7 +13,7 @@ from ipsdem.config import ConfigError, load_config, loads_config
 from ipsdem.io.results import ResultsError
 from ipsdem.state import BlowUpError
 
-EXAMPLES = ("lattice", "cylinder")
+EXAMPLES = ("compaction", "lattice", "cylinder")
 
 
 def example_text(name: str) -> str:
@@ -95,13 +95,43 @@ def resume(results: Path, quiet: bool) -> None:
     _guarded(lambda: resume_run(results, progress=not quiet), results)
 
 
+def rate_table(results_path: Path, step: float = 0.005) -> str:
+    """Strain rate against porosity of the pressure-solution part of a run, as text."""
+    import numpy as np
+
+    from ipsdem import read_results
+    from ipsdem.analysis import rate_at_porosity
+
+    res = read_results(results_path)
+    on = res["z_model"] > 0
+    if on.sum() < 3:
+        return "no pressure-solution stage: no strain rates to show"
+    phi = res["porosity"][on]
+    levels = np.arange(np.floor(phi[0] / step) * step, phi.min(), -step)[1:]
+    units = ["model", "star"] + (["real"] if "time_real" in res.timeseries else [])
+    columns = {u: rate_at_porosity(res, levels, units=u, bins=step / 2) for u in units}
+    head = {"model": "rate [1/s]", "star": "rate* [-]", "real": "real rate [1/s]"}
+    lines = ["porosity [%]  " + "  ".join(f"{head[u]:>15}" for u in units)]
+    for k, p in enumerate(levels):
+        if all(np.isnan(columns[u][k]) for u in units):
+            continue
+        lines.append(f"{100 * p:12.2f}  " + "  ".join(f"{columns[u][k]:15.4g}" for u in units))
+    return "\n".join(lines)
+
+
 @main.command()
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
               default=Path("demo.h5"), show_default=True, help="Results file (HDF5).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
 def demo(output: Path, quiet: bool) -> None:
-    """Run the built-in small default case (the 'lattice' example)."""
-    _run(loads_config(example_text("lattice")), output, quiet)
+    """Run the built-in default case: a small pressure-solution compaction.
+
+    250 random spheres settle, are loaded to 1 MPa and creep by pressure
+    solution (the 'compaction' example, about a minute); prints the strain
+    rate against porosity in model, dimensionless and real (halite) units.
+    """
+    _run(loads_config(example_text("compaction")), output, quiet)
+    click.echo(rate_table(output))
 
 
 @main.command()
@@ -149,6 +179,10 @@ def check(config: Path) -> None:
         raise click.ClickException(f"{config}: {err}") from None
     click.echo(cfg.to_toml(), nl=False)
 
+
+from ipsdem.sweep import sweep_command  # noqa: E402
+
+main.add_command(sweep_command)
 
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -160,14 +160,14 @@ class AdaptiveScaling(_Model):
     over the strong contacts, is held at ``inertial_number``; and no strong
     contact's dissolved overlap grows by more than ``max_growth`` of its elastic
     overlap in one step.  Z drops to these bounds at once and rises by at most the
-    factor ``max_change`` per update.  In servo phases, a relative stress error
-    above ``stress_tolerance`` over the last ``check_every`` steps lowers Z by
-    the ratio of the two (at most fivefold) and stops its rise.
+    factor ``max_change`` per update.  In servo phases, a mean relative stress
+    error above ``stress_tolerance`` over the last ``check_every`` steps lowers
+    Z by the ratio of the two (at most fivefold) and stops its rise.
     """
 
     inertial_number: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-4
     max_growth: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.01
-    stress_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 5e-3
+    stress_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-2
     max_change: Annotated[float, Field(gt=1.0, le=10.0)] = 1.1
     z_min: PositiveFloat | None = None
     z_max: PositiveFloat | None = None

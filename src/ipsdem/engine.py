@@ -58,7 +58,9 @@ INFO_SERVO_ERR = 1  # largest |sigma - target| / target seen by the servo (runni
 INFO_BLOWUP = 2  # 0 fine, 1 non-finite or too fast particle, 2 overlap too large
 INFO_PARTICLE = 3  # index of the offending particle
 INFO_STEP = 4  # step (within the call) at which it happened
-NINFO = 5
+INFO_SERVO_SUM = 5  # sum of |sigma - target| / target over the steps since reset
+INFO_SERVO_COUNT = 6  # number of steps in that sum
+NINFO = 7
 
 
 def evaluate_forces(x, v, w, f, t, r, m, pi, pj, row_ptr, col_ptr, col_idx,
@@ -107,6 +109,8 @@ def _servo(box, info):
         rel = abs(err) / box[SIGMA_TARGET]
         if rel > info[INFO_SERVO_ERR]:
             info[INFO_SERVO_ERR] = rel
+        info[INFO_SERVO_SUM] += rel
+        info[INFO_SERVO_COUNT] += 1.0
     elif mode == TOP_FIXED:
         box[VTOP] = 0.0
 

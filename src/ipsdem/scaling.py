@@ -27,9 +27,11 @@ factor ``max_change`` per update:
   (interface) keeps the growth of the dissolved overlap per step,
   ``V_ps dt``, below the fraction ``f`` of the elastic overlap ``Fn / k``
   (derived);
-* in servo phases, a relative stress error above ``stress_tolerance`` over
-  the last chunk cuts Z by the ratio of tolerance to error (at most fivefold)
-  and stops its rise: the sample is then not following quasi-statically.
+* in servo phases, a mean relative stress error above ``stress_tolerance``
+  over the last chunk cuts Z by the ratio of tolerance to error (at most
+  fivefold) and stops its rise: the sample is then running away from the
+  wall, not following quasi-statically.  (The mean, not the largest error:
+  a grain-scale collapse briefly unloads the wall whatever Z is.)
 """
 
 from __future__ import annotations
@@ -126,12 +128,13 @@ class Scaling:
             self.state.par[P.PS_Z] = self.z
 
     def _servo_error(self) -> float:
-        """Largest relative stress error of the servo over the last chunk (0 without servo)."""
-        from ipsdem.engine import INFO_SERVO_ERR
+        """Mean relative stress error of the servo over the last chunk (0 without servo)."""
+        from ipsdem.engine import INFO_SERVO_COUNT, INFO_SERVO_SUM
 
-        if int(self.state.box[P.TOP_MODE]) != P.TOP_SERVO:
+        info = self.state.info
+        if int(self.state.box[P.TOP_MODE]) != P.TOP_SERVO or info[INFO_SERVO_COUNT] == 0:
             return 0.0
-        return float(self.state.info[INFO_SERVO_ERR])
+        return float(info[INFO_SERVO_SUM] / info[INFO_SERVO_COUNT])
 
     def model_to_real_time(self) -> float:
         """Real seconds per model second: ``(Z / r_min^n) / (Z_real / r_real^n)``."""

@@ -31,7 +31,7 @@ from ipsdem.config import (
     Phase,
     check_geometry,
 )
-from ipsdem.engine import INFO_SERVO_ERR
+from ipsdem.engine import INFO_SERVO_COUNT, INFO_SERVO_ERR, INFO_SERVO_SUM
 from ipsdem.io.checkpoint import Checkpoint, checkpoint_path, write_checkpoint
 from ipsdem.io.results import TIMESERIES, ResultsWriter
 from ipsdem.sample import make_sample
@@ -464,6 +464,8 @@ class Simulation:
             while True:
                 n = self._chunk(phase, total)
                 st.info[INFO_SERVO_ERR] = 0.0
+                st.info[INFO_SERVO_SUM] = 0.0
+                st.info[INFO_SERVO_COUNT] = 0.0
                 st.advance(n)
                 pr.phase_steps += n
                 st.time = pr.phase_t0 + pr.phase_steps * dt

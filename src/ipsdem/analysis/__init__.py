@@ -1,11 +1,47 @@
 """Analysis of results, and analytical models to plot beside them."""
 
+from ipsdem.analysis.fits import (
+    FIT_POROSITY,
+    FRICTION_POROSITIES,
+    PAPER_TARGETS,
+    FrictionEffect,
+    PowerLawFit,
+    crossover_porosity,
+    friction_effect,
+    grain_size_exponent,
+    power_law_fit,
+    stress_exponent,
+)
+from ipsdem.analysis.rates import (
+    RateCurve,
+    interp_log_rate,
+    porosity_edges,
+    rate_at_porosity,
+    rate_curve,
+    select_samples,
+    smooth_log,
+    strain_from_porosity,
+    strain_rate_vs_porosity,
+)
 from ipsdem.analysis.simple_cubic import (
     lattice_porosity,
     lattice_rate_diffusion,
     lattice_rate_interface,
     lattice_strain,
     rate_vs_porosity,
+)
+from ipsdem.analysis.statistics import (
+    PDF_POROSITIES,
+    StressPDF,
+    analytical_curve,
+    coordination_vs_porosity,
+    particle_stress_pdf,
+    particle_stresses,
+    real_rate_from_star,
+    real_units_for_halite,
+    reference_stress,
+    snapshots_at_porosities,
+    stress_pdfs,
 )
 
 __all__ = [
@@ -14,4 +50,37 @@ __all__ = [
     "lattice_rate_interface",
     "lattice_strain",
     "rate_vs_porosity",
+    # rates
+    "RateCurve",
+    "interp_log_rate",
+    "porosity_edges",
+    "rate_at_porosity",
+    "rate_curve",
+    "select_samples",
+    "smooth_log",
+    "strain_from_porosity",
+    "strain_rate_vs_porosity",
+    # fits
+    "FIT_POROSITY",
+    "FRICTION_POROSITIES",
+    "PAPER_TARGETS",
+    "FrictionEffect",
+    "PowerLawFit",
+    "crossover_porosity",
+    "friction_effect",
+    "grain_size_exponent",
+    "power_law_fit",
+    "stress_exponent",
+    # statistics
+    "PDF_POROSITIES",
+    "StressPDF",
+    "analytical_curve",
+    "coordination_vs_porosity",
+    "particle_stress_pdf",
+    "particle_stresses",
+    "real_rate_from_star",
+    "real_units_for_halite",
+    "reference_stress",
+    "snapshots_at_porosities",
+    "stress_pdfs",
 ]

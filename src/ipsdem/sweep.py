@@ -1,0 +1,617 @@
+"""Parameter sweeps: one base configuration, some keys varied, every combination run.
+
+``ipsdem sweep BASE.toml --vary material.friction=0.1,0.6 --vary run.seed=1,2 -o DIR``
+expands the cartesian product of the varied values (:func:`expand`), validates
+every case before anything runs, and runs the cases as independent tasks on
+dask.distributed (:func:`run_sweep`): by default a local cluster of one worker
+process per core on 127.0.0.1, or any existing dask scheduler (``--scheduler
+tcp://host:port``, e.g. one started by dask-jobqueue; its workers must see
+``DIR``).  Each case writes ``DIR/NAME.toml`` (its configuration),
+``DIR/NAME.h5`` (its results) and ``DIR/NAME.checkpoint.h5``.
+
+Running the same sweep again continues it: a case whose results are complete
+for the same configuration is skipped, a case with a checkpoint of the same
+configuration is resumed from it, and any other case starts afresh (replacing
+a stale results file).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import re
+import sys
+import threading
+import time
+import tomllib
+import uuid
+from copy import deepcopy
+from dataclasses import dataclass
+from itertools import product
+from pathlib import Path
+from typing import Any
+
+import click
+
+from ipsdem.config import Config, ConfigError, loads_config, parse_config
+from ipsdem.io.checkpoint import checkpoint_path
+from ipsdem.io.results import ResultsError
+
+__all__ = ["CaseResult", "SweepError", "expand", "local_cluster", "make_cases", "outcome_table",
+           "parse_vary", "plan_case", "run_case", "run_sweep", "sweep_command"]
+
+
+class SweepError(RuntimeError):
+    """The sweep itself cannot go on (no scheduler, bad case names)."""
+
+
+# --- expanding the variations ---------------------------------------------------
+_SEGMENT = r"[A-Za-z_][A-Za-z0-9_-]*(?:\[-?\d+\])*"
+_KEY = re.compile(rf"{_SEGMENT}(?:\.{_SEGMENT})*")
+_PART = re.compile(r"([A-Za-z_][A-Za-z0-9_-]*)((?:\[-?\d+\])*)")
+_BARE = re.compile(r"[A-Za-z_][A-Za-z0-9_.+-]*")
+_SAFE = re.compile(r"[A-Za-z0-9._=+-]+")
+MAX_NAME = 150
+
+
+def _split_key(key: str) -> list[tuple[str, list[int]]]:
+    """``phase[2].until.steps`` -> ``[("phase", [2]), ("until", []), ("steps", [])]``."""
+    if not _KEY.fullmatch(key):
+        raise ConfigError(f"--vary {key}: not a key path (dotted keys, with [index] for "
+                          "phases: e.g. material.friction, phase[1].stress)")
+    parts = []
+    for seg in key.split("."):
+        name, idx = _PART.fullmatch(seg).groups()
+        parts.append((name, [int(i) for i in re.findall(r"-?\d+", idx)]))
+    return parts
+
+
+def _set_path(data: dict, key: str, value: Any) -> None:
+    """Set ``key`` (a dotted path) in ``data``; missing tables are created."""
+    parts = _split_key(key)
+    node: Any = data
+    where = ""
+    for n, (name, indices) in enumerate(parts):
+        last = n == len(parts) - 1
+        if not isinstance(node, dict):
+            raise ConfigError(f"--vary {key}: {where} is not a table")
+        where += ("." if where else "") + name
+        if not indices:
+            if last:
+                node[name] = value
+                return
+            node = node.setdefault(name, {})
+            continue
+        child = node.get(name)
+        for j, i in enumerate(indices):
+            if not isinstance(child, list):
+                raise ConfigError(f"--vary {key}: the base configuration has no list {where} "
+                                  f"(for [[{name}]] tables)" if j == 0 else
+                                  f"--vary {key}: {where} is not a list")
+            if not -len(child) <= i < len(child):
+                raise ConfigError(f"--vary {key}: {where}[{i}] is out of range; the base "
+                                  f"configuration has {len(child)} of them")
+            if last and j == len(indices) - 1:
+                child[i] = value
+                return
+            where += f"[{i}]"
+            node, child = child, child[i]
+        node = child
+
+
+def _split_items(text: str) -> list[str]:
+    """Split at the commas outside quotes, arrays and inline tables."""
+    items, depth, quote, start, k = [], 0, None, 0, 0
+    while k < len(text):
+        c = text[k]
+        if quote:
+            if c == "\\" and quote == '"':
+                k += 1
+            elif c == quote:
+                quote = None
+        elif c in "\"'":
+            quote = c
+        elif c in "[{":
+            depth += 1
+        elif c in "]}":
+            depth -= 1
+        elif c == "," and depth == 0:
+            items.append(text[start:k])
+            start = k + 1
+        k += 1
+    items.append(text[start:])
+    return [item.strip() for item in items]
+
+
+def parse_values(key: str, text: str) -> list:
+    """``"0.1,0.6"`` -> ``[0.1, 0.6]``: comma-separated TOML values.
+
+    Numbers, booleans, quoted strings, arrays and inline tables are TOML
+    values; a bare word (``load``) is taken as a string.
+    """
+    values = []
+    for item in _split_items(text):
+        try:
+            values.append(tomllib.loads(f"v = {item}")["v"])
+        except tomllib.TOMLDecodeError:
+            if not _BARE.fullmatch(item):
+                raise ConfigError(f"--vary {key}: {item!r} is not a TOML value (numbers, "
+                                  "true/false, \"quoted strings\")") from None
+            values.append(item)
+    return values
+
+
+def parse_vary(spec: str) -> tuple[str, list]:
+    """``"material.friction=0.1,0.6"`` -> ``("material.friction", [0.1, 0.6])``."""
+    key, sep, text = spec.partition("=")
+    key = key.strip()
+    if not sep or not key or not text.strip():
+        raise ConfigError(f"--vary {spec}: expected KEY=V1,V2,... (e.g. material.friction=0.1,0.6)")
+    _split_key(key)
+    values = parse_values(key, text)
+    if not values:
+        raise ConfigError(f"--vary {spec}: no values")
+    return key, values
+
+
+def _format_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return repr(v)
+        for p in range(17):
+            s = f"{v:.{p}e}"
+            if float(s) == v:
+                break
+        mantissa, exp = s.split("e")
+        sci = f"{mantissa}e{int(exp)}"
+        plain = repr(v)
+        return sci if len(sci) < len(plain) else plain
+    if isinstance(v, list):
+        return ",".join(_format_value(x) for x in v)
+    if isinstance(v, dict):
+        return ",".join(f"{k}={_format_value(x)}" for k, x in v.items())
+    return str(v)
+
+
+def case_name(assignments: list[tuple[str, Any]]) -> str:
+    """A stable, filesystem-safe name: ``material.friction=0.6__phase.2.stress=1e6``."""
+    if not assignments:
+        return "base"
+    raw = "__".join(f"{k}={_format_value(v)}" for k, v in assignments)
+    name = re.sub(r"\[(-?\d+)\]", r".\1", raw)
+    name = re.sub(r"[^A-Za-z0-9._=+-]", "_", name)
+    if len(name) > MAX_NAME:
+        name = name[:MAX_NAME - 10] + "__" + hashlib.sha1(raw.encode()).hexdigest()[:8]
+    return name
+
+
+def expand(base: dict, vary: dict[str, list], base_dir: Path | None = None
+           ) -> list[tuple[str, dict]]:
+    """Every combination of the ``vary`` values applied to ``base``, as ``(name, data)``.
+
+    Keys are dotted paths into the TOML tables (``phase[k]`` for the k-th
+    phase).  Every case is validated with :func:`~ipsdem.config.parse_config`
+    here; a bad one raises :class:`ConfigError` naming the case and the keys.
+    """
+    keys = list(vary)
+    for key in keys:
+        _split_key(key)
+        if not isinstance(vary[key], (list, tuple)) or not vary[key]:
+            raise ConfigError(f"--vary {key}: give a non-empty list of values")
+    cases, seen = [], {}
+    for combo in product(*(vary[k] for k in keys)):
+        assignments = list(zip(keys, combo))
+        name = case_name(assignments)
+        if name in seen:
+            seen[name] += 1
+            name = f"{name}__{seen[name]}"
+        seen.setdefault(name, 1)
+        data = deepcopy(base)
+        for key, value in assignments:
+            _set_path(data, key, deepcopy(value))
+        try:
+            parse_config(data, base_dir=base_dir)
+        except ConfigError as err:
+            given = ", ".join(f"{k} = {_format_value(v)}" for k, v in assignments)
+            raise ConfigError(f"sweep case {name} ({given or 'the base configuration'}): "
+                              f"{err}") from None
+        cases.append((name, data))
+    return cases
+
+
+def make_cases(base: dict, vary: dict[str, list], base_dir: Path | None = None
+               ) -> list[tuple[str, Config]]:
+    """:func:`expand`, with each case as a validated :class:`Config`."""
+    return [(name, parse_config(data, base_dir=base_dir))
+            for name, data in expand(base, vary, base_dir)]
+
+
+# --- one case, on a worker -------------------------------------------------------
+def _comparable(cfg: Config) -> dict:
+    """A config as data, less what does not change the results (``run.threads``)."""
+    data = cfg.model_dump(mode="json")
+    data["run"].pop("threads", None)
+    return data
+
+
+def _same_config(toml_text: str, cfg: Config) -> bool:
+    try:
+        return _comparable(loads_config(toml_text)) == _comparable(cfg)
+    except ConfigError:
+        return False
+
+
+def _h5_attrs(path: Path, names: tuple[str, ...]) -> dict | None:
+    """Some attributes of an HDF5 file, or None when it is missing or unreadable."""
+    import h5py
+
+    if not path.exists():
+        return None
+    try:
+        with h5py.File(path, "r") as h5:
+            return {n: (h5.attrs[n].decode() if isinstance(h5.attrs[n], bytes)
+                        else str(h5.attrs[n])) for n in names if n in h5.attrs}
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def plan_case(results: str | Path, cfg: Config) -> tuple[str, str]:
+    """What to do with a case whose results file is ``results``: (action, reason).
+
+    ``"skip"``: the results file is complete and holds the same configuration;
+    ``"resume"``: a readable checkpoint of the same configuration stands part
+    way through the run (whatever the results file says: running, interrupted
+    or failed); ``"run"``: anything else, from the start, replacing the stale
+    results and checkpoint.
+    """
+    from ipsdem import __version__
+
+    results = Path(results)
+    res = _h5_attrs(results, ("status", "config"))
+    if res is not None and res.get("status") == "complete":
+        if _same_config(res.get("config", ""), cfg):
+            return "skip", "already complete"
+    ck = _h5_attrs(checkpoint_path(results), ("config", "progress", "ipsdem_version"))
+    if ck is not None and _same_config(ck.get("config", ""), cfg):
+        version = ck.get("ipsdem_version", "")
+        try:
+            progress = json.loads(ck.get("progress", ""))["progress"]
+            phase, step = int(progress["phase"]), progress.get("phase_steps", 0)
+        except (ValueError, KeyError, TypeError):
+            progress = None
+        if version.split(".")[:2] != __version__.split(".")[:2]:
+            return "run", f"checkpoint of ipsdem {version} cannot be resumed"
+        if progress is not None and phase < len(cfg.phase):
+            return "resume", f"from checkpoint (phase {phase + 1}/{len(cfg.phase)}, " \
+                             f"step {step} of the phase)"
+    if res is None and not results.exists():
+        return "run", "new"
+    if res is None:
+        return "run", "unreadable results replaced"
+    if res.get("status") == "complete":
+        return "run", "complete for another configuration; replaced"
+    return "run", f"{res.get('status', 'unknown')} without a usable checkpoint; restarted"
+
+
+def _announce(topic: str | None, name: str, end: bool = False) -> None:
+    """Tell the sweep's client that a case started (or ended) on this worker."""
+    if topic is None:
+        return
+    try:
+        from distributed import get_worker
+
+        get_worker().log_event(topic, {"case": name, "end": end})
+    except Exception:  # not on a worker, or an old scheduler: progress only
+        pass
+
+
+def _error_message(err: BaseException, results: Path) -> str:
+    from ipsdem.state import BlowUpError
+
+    if isinstance(err, (ConfigError, ResultsError)):
+        return str(err)
+    if isinstance(err, BlowUpError):
+        return f"{err} (results so far are in {results.name}; the last good checkpoint is kept)"
+    return f"{type(err).__name__}: {err}"
+
+
+def _complete_line(results: Path) -> str:
+    """The last sample of a complete results file, in the words of a run's summary."""
+    import h5py
+
+    try:
+        with h5py.File(results, "r") as h5:
+            ts = h5["timeseries"]
+            last = {n: ts[n][-1] for n in ("step", "time", "porosity", "wall_stress")}
+        return (f"complete: {int(last['step'])} steps, model time {last['time']:.6g} s, "
+                f"porosity {100 * last['porosity']:.3f} %, "
+                f"wall stress {last['wall_stress']:.6g} Pa")
+    except Exception:  # noqa: BLE001 - only words for the table
+        return "complete"
+
+
+def run_case(name: str, config_toml: str, results: str, topic: str | None = None) -> dict:
+    """Run (skip, resume or start) one case; never raises: failures come back as data."""
+    import numba
+
+    t0 = time.perf_counter()
+    results = Path(results)
+    _announce(topic, name)
+    out = {"name": name, "action": "run", "status": "failed", "detail": "", "error": None,
+           "seconds": 0.0}
+    try:
+        numba.set_num_threads(1)
+        cfg = loads_config(config_toml)
+        action, reason = plan_case(results, cfg)
+        out["action"] = action
+        if action == "skip":
+            out["status"], out["detail"] = "complete", _complete_line(results)
+        elif action == "resume":
+            from ipsdem.simulation import resume
+
+            summary = resume(results, progress=False)
+            out["status"], out["detail"] = summary.status, f"resumed {reason}; {summary.line()}"
+        else:
+            from ipsdem.simulation import Simulation
+
+            checkpoint_path(results).unlink(missing_ok=True)
+            summary = Simulation(cfg).run(results=results, progress=False)
+            out["status"], out["detail"] = summary.status, summary.line()
+    except Exception as err:  # noqa: BLE001 - one failed case must not stop the sweep
+        out["status"], out["error"] = "failed", _error_message(err, results)
+    out["seconds"] = time.perf_counter() - t0
+    _announce(topic, name, end=True)
+    return out
+
+
+# --- the sweep -------------------------------------------------------------------
+@dataclass
+class CaseResult:
+    """The outcome of one case of a sweep."""
+
+    name: str
+    action: str  # "skip" (already complete), "resume" or "run"
+    status: str  # "complete" or "failed"
+    results: Path
+    detail: str = ""  # the run's summary line
+    error: str | None = None  # why it failed
+    seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "complete"
+
+
+def _sweep_config(cfg: Config) -> Config:
+    """The case's config as run: one compiled-kernel thread per task."""
+    return cfg.model_copy(update={"run": cfg.run.model_copy(update={"threads": 1})})
+
+
+def local_cluster(workers: int | None = None, threads_per_worker: int = 1):
+    """A dask LocalCluster for sweeps: ``workers`` processes (default one per core) on
+    127.0.0.1, no dashboard; its scheduler's small HTTP server (health checks)
+    listens on a free loopback port, so nothing listens beyond 127.0.0.1."""
+    from distributed import LocalCluster
+
+    return LocalCluster(n_workers=workers or os.cpu_count() or 1,
+                        threads_per_worker=threads_per_worker, processes=True,
+                        host="127.0.0.1", dashboard_address=None,
+                        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+
+
+def _client(scheduler, workers: int | None, threads_per_worker: int):
+    """(client, things to close): a local cluster, or a connection to a scheduler."""
+    from distributed import Client
+
+    if scheduler is not None and hasattr(scheduler, "submit"):
+        return scheduler, []  # a Client: the caller owns it
+    if scheduler is not None:
+        address = getattr(scheduler, "scheduler_address", scheduler)
+        try:
+            client = Client(address, set_as_default=False, timeout="20s")
+        except (OSError, TimeoutError) as err:
+            raise SweepError(f"cannot connect to the dask scheduler at {address}: {err}") from None
+        return client, [client]
+    cluster = local_cluster(workers, threads_per_worker)
+    try:
+        client = Client(cluster, set_as_default=False)
+    except BaseException:
+        cluster.close()
+        raise
+    return client, [client, cluster]
+
+
+def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=None,
+              workers: int | None = None, threads_per_worker: int = 1,
+              progress: bool = True) -> list[CaseResult]:
+    """Run every case as an independent task on dask.distributed; return their outcomes.
+
+    ``scheduler``: None starts a local cluster (``workers`` processes, default
+    one per core, on 127.0.0.1, no dashboard) for the sweep; an address
+    (``"tcp://host:port"``), a cluster object or a :class:`distributed.Client`
+    uses that cluster instead.  Case ``NAME`` writes ``out_dir/NAME.toml``,
+    ``out_dir/NAME.h5`` and its checkpoint; see :func:`plan_case` for how a
+    re-run skips, resumes or restarts each.  A failed case is reported in its
+    :class:`CaseResult` and does not stop the others.
+    """
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    names = [name for name, _ in cases]
+    for name in names:
+        if not _SAFE.fullmatch(name) or name in (".", "..") or len(name) > 200:
+            raise SweepError(f"case name {name!r} is not a safe file name")
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise SweepError(f"case names repeat: {', '.join(dup)}")
+    out_dir = Path(out_dir).resolve()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    jobs = []
+    for name, cfg in cases:
+        text = _sweep_config(cfg).to_toml()
+        toml_path = out_dir / f"{name}.toml"
+        if not toml_path.exists() or toml_path.read_text() != text:
+            toml_path.write_text(text)
+        jobs.append((name, text, str(out_dir / f"{name}.h5")))
+
+    outcomes: dict[str, CaseResult] = {}
+    if not jobs:
+        return []
+    client, owned = _client(scheduler, workers, threads_per_worker)
+    lock = threading.Lock()
+    started: set[str] = set()
+    ended: set[str] = set()  # by the workers' word, before the result arrives
+    finished: set[str] = set()
+    failed = 0
+    bar = tqdm(total=len(jobs), desc="sweep", unit="run", disable=not progress,
+               dynamic_ncols=True, file=sys.stderr)
+
+    def show(refresh=True):
+        bar.set_postfix_str(f"running={len(started - ended - finished)} failed={failed}",
+                            refresh=refresh)
+
+    def on_start(event):
+        msg = event[1] if isinstance(event, tuple) else event
+        if not isinstance(msg, dict):
+            return
+        with lock:
+            (ended if msg.get("end") else started).add(msg.get("case"))
+            show()
+
+    topic = f"ipsdem-sweep-{uuid.uuid4().hex}"
+    futures = {}
+    try:
+        if progress:
+            try:
+                client.subscribe_topic(topic, on_start)
+            except Exception:  # noqa: BLE001 - progress is a nicety
+                pass
+        for name, text, path in jobs:
+            fut = client.submit(run_case, name, text, path, topic if progress else None,
+                                key=f"ipsdem-case-{name}-{uuid.uuid4().hex[:8]}", pure=False)
+            futures[fut] = (name, path)
+        with lock:
+            show()
+        for fut in as_completed(list(futures), loop=client.loop):
+            name, path = futures[fut]
+            try:
+                r = fut.result()
+                res = CaseResult(name=name, action=r["action"], status=r["status"],
+                                 results=Path(path), detail=r["detail"], error=r["error"],
+                                 seconds=r["seconds"])
+            except Exception as err:  # noqa: BLE001 - e.g. the worker died (KilledWorker)
+                res = CaseResult(name=name, action="run", status="failed", results=Path(path),
+                                 error=f"{type(err).__name__}: {err}")
+            outcomes[name] = res
+            with lock:
+                finished.add(name)
+                if not res.ok:
+                    failed += 1
+                    bar.write(f"failed: {name}: {res.error}", file=sys.stderr)
+                show(refresh=False)
+                bar.update(1)
+    except BaseException:
+        if futures:
+            try:
+                client.cancel(list(futures))
+            except Exception:  # noqa: BLE001
+                pass
+        raise
+    finally:
+        bar.close()
+        if progress:
+            try:
+                client.unsubscribe_topic(topic)
+            except Exception:  # noqa: BLE001
+                pass
+        for thing in owned:
+            try:
+                thing.close()
+            except Exception:  # noqa: BLE001
+                pass
+    return [outcomes[name] for name in names]
+
+
+def outcome_table(results: list[CaseResult]) -> str:
+    """The outcomes as a plain-text table: case, action, status, seconds, detail."""
+    action = {"skip": "skipped", "resume": "resumed", "run": "ran"}
+    rows = [("case", "action", "status", "seconds", "detail")]
+    for r in results:
+        detail = r.error if r.error else r.detail
+        detail = " ".join(detail.split())  # one line
+        rows.append((r.name, action.get(r.action, r.action), r.status, f"{r.seconds:.1f}",
+                     detail))
+    widths = [max(len(row[k]) for row in rows) for k in range(4)]
+    lines = ["  ".join(cell.ljust(w) for cell, w in zip(row[:4], widths)) + "  " + row[4]
+             for row in rows]
+    n_ok = sum(r.ok for r in results)
+    lines.append(f"{n_ok} of {len(results)} cases complete"
+                 + (f", {len(results) - n_ok} failed" if n_ok < len(results) else ""))
+    return "\n".join(line.rstrip() for line in lines)
+
+
+# --- the command -----------------------------------------------------------------
+@click.command("sweep")
+@click.argument("base", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--vary", "vary", multiple=True, required=True, metavar="KEY=V1,V2,...",
+              help="A key of BASE (dotted path, [k] for the k-th phase, e.g. material.friction "
+                   "or phase[1].stress) and its values (TOML: numbers, true/false, quoted "
+                   "strings). Repeat for more keys; every combination is run.")
+@click.option("-o", "--output", "out_dir", required=True,
+              type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for the cases' configs (NAME.toml), results (NAME.h5) and "
+                   "checkpoints. Running the same sweep into it again skips complete cases "
+                   "and resumes interrupted ones.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Use the dask scheduler at ADDRESS (tcp://host:port, e.g. one started by "
+                   "dask-jobqueue; its workers must see the output folder) instead of a local "
+                   "cluster.")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Worker processes of the local cluster (one run each). Default: one per "
+                   "core.")
+@click.option("-q", "--quiet", is_flag=True,
+              help="No progress bar; the outcome table is still printed.")
+def sweep_command(base: Path, vary: tuple[str, ...], out_dir: Path, scheduler: str | None,
+                  workers: int | None, quiet: bool) -> None:
+    """Run BASE once for each combination of the --vary values, in parallel (dask).
+
+    Every case is validated before any runs. Prints a table of the outcomes;
+    the exit status is 1 if any case failed (the others still run).
+    """
+    if scheduler is not None and workers is not None:
+        raise click.UsageError("--workers sizes the local cluster; it does not apply with "
+                               "--scheduler")
+    try:
+        data = tomllib.loads(base.read_text())
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise click.ClickException(f"{base}: configuration is not valid TOML: {err}") from None
+    try:
+        varied: dict[str, list] = {}
+        for spec in vary:
+            key, values = parse_vary(spec)
+            if key in varied:
+                raise ConfigError(f"--vary {key}: given twice; list all its values in one --vary")
+            varied[key] = values
+        cases = make_cases(data, varied, base_dir=base.parent.resolve())
+    except ConfigError as err:
+        raise click.ClickException(f"{base}: {err}") from None
+    if not quiet:
+        click.echo(f"{len(cases)} case{'s' if len(cases) != 1 else ''} -> {out_dir}", err=True)
+    try:
+        results = run_sweep(cases, out_dir, scheduler=scheduler, workers=workers,
+                            progress=not quiet)
+    except (SweepError, ResultsError, OSError) as err:
+        raise click.ClickException(str(err)) from None
+    except KeyboardInterrupt:
+        click.echo(f"interrupted; run the same command again to continue the sweep in "
+                   f"{out_dir} (complete cases are skipped, the others resume from their "
+                   "checkpoints)", err=True)
+        sys.exit(130)
+    click.echo(outcome_table(results))
+    n_failed = sum(not r.ok for r in results)
+    if n_failed:
+        raise click.ClickException(f"{n_failed} of {len(results)} cases failed")
