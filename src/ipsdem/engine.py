@@ -24,18 +24,31 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from ipsdem.forces import pair_contact, particle_forces
+from ipsdem.forces import local_damping, pair_force, wall_force
 from ipsdem.params import (
     AREA,
+    DAMPING,
     DT,
     GAIN,
+    GRAVITY,
     INTEGRAL_STEPS,
+    KN,
+    KS,
+    KWN,
+    KWS,
     LATERAL,
     LATERAL_PERIODIC,
     LX,
     LY,
     MAX_OVERLAP,
     MAX_SPEED,
+    MU,
+    MUW,
+    PS_C,
+    PS_LAW,
+    PS_WALLS,
+    PS_Z,
+    RCYL,
     SIGMA_BOT,
     SIGMA_TARGET,
     SIGMA_TOP,
@@ -48,9 +61,10 @@ from ipsdem.params import (
     VTOP,
     WALL_BOTTOM,
     WALL_TOP,
+    ZBOT,
     ZTOP,
 )
-from ipsdem.space import wrap
+from ipsdem.space import minimum_image, wrap
 
 # info[]: what a call of advance reports back
 INFO_REBUILD = 0  # 1.0 when the neighbour list must be rebuilt before the next step
@@ -61,17 +75,6 @@ INFO_STEP = 4  # step (within the call) at which it happened
 INFO_SERVO_SUM = 5  # sum of |sigma - target| / target over the steps since reset
 INFO_SERVO_COUNT = 6  # number of steps in that sum
 NINFO = 7
-
-
-def evaluate_forces(x, v, w, f, t, r, m, pi, pj, row_ptr, col_ptr, col_idx,
-                    hs, hd, pF, pC, pl, pfn, parea, ws, wd, wfn, par, box, guard):
-    """Forces and torques of the current state, leaving the history unchanged."""
-    for k in prange(pi.shape[0]):
-        pair_contact(k, x, v, w, r, pi, pj, hs, hd, pF, pC, pl, pfn, parea, par, box, 0.0)
-    for i in prange(x.shape[0]):
-        particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC, pl, pfn,
-                        ws, wd, wfn, par, box, 0.0, guard)
-    _measure_walls(wfn, box)
 
 
 def _measure_walls(wfn, box):
@@ -115,20 +118,40 @@ def _servo(box, info):
         box[VTOP] = 0.0
 
 
+@njit(cache=True, inline="always")
+def _wall_geometry(slot, x0, x1, x2, zbot, ztop, vtop, rcyl):
+    """Distance from the centre to wall ``slot``, the wall's normal into the sphere, and
+    the wall's z velocity: bottom plane (+z), top plane (-z), cylinder (towards the axis)."""
+    if slot == WALL_BOTTOM:
+        return x2 - zbot, 0.0, 0.0, 1.0, 0.0
+    if slot == WALL_TOP:
+        return ztop - x2, 0.0, 0.0, -1.0, vtop
+    rho = math.sqrt(x0 * x0 + x1 * x1)
+    if rho == 0.0:
+        return rcyl, 1.0, 0.0, 0.0, 0.0
+    return rcyl - rho, -x0 / rho, -x1 / rho, 0.0, 0.0
+
+
 def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
             pi, pj, row_ptr, col_ptr, col_idx, hs, hd, pF, pC, pl, pfn, parea,
-            ws, wd, wfn, par, box, guard, info):
+            ws, wd, wfn, par, box, guard, info, evaluate):
     """Advance up to ``nsteps`` steps; return the number of steps taken.
+
+    With ``evaluate`` true, only compute the forces, torques and wall
+    stresses of the current state, leaving it unchanged (tangential springs
+    are rotated into the current tangent plane and capped by the slider, as
+    the next step would do) and return 0.
 
     Arrays: positions ``x``, velocities ``v``, angular velocities ``w``,
     forces ``f`` and torques ``t`` (N, 3); ``disp`` (N, 3) displacement since
     the last rebuild; ``r``, ``m``, ``inv_m``, ``inv_i`` (N,).  Pair arrays
     as built by :func:`ipsdem.neighbors.build_pairs`, with history ``hs``
     (P, 3) tangential displacement and ``hd`` (P,) dissolved overlap, and
-    outputs ``pF``, ``pC`` (P, 3), branch lengths ``pl`` (P, 2), ``pfn``, ``parea`` (P,).  Wall-contact
-    history ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).
-    ``par`` and ``box`` as in :mod:`ipsdem.params`; ``guard`` (N,) scratch for
-    the overlap check; ``info`` (NINFO,) reports.
+    outputs ``pF``, ``pC`` (P, 3: force on i, n x Ft), branch lengths ``pl``
+    (P, 2), ``pfn``, ``parea`` (P,).  Wall-contact history ``ws`` (N, 3
+    walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par`` and ``box``
+    as in :mod:`ipsdem.params`; ``guard`` (N,) the largest elastic overlap of
+    each sphere over its radius; ``info`` (NINFO,) reports.
 
     Velocity Verlet: ``v += dt/2 F/m; x += dt v; F = F(x, v); v += dt/2 F/m``
     (and likewise for rotation; derived, standard DEM practice).
@@ -136,34 +159,146 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
     n = x.shape[0]
     npair = pi.shape[0]
     dt = par[DT]
+    hist_dt = 0.0 if evaluate else dt
     half = 0.5 * dt
     periodic = int(box[LATERAL]) == LATERAL_PERIODIC
+    nwall = 2 if periodic else 3
     lx = box[LX]
     ly = box[LY]
     lim2 = (0.5 * par[SKIN]) ** 2
     vmax2 = par[MAX_SPEED] ** 2
     omax = par[MAX_OVERLAP]
-    for step in range(nsteps):
-        for i in prange(n):
-            for d in range(3):
-                v[i, d] += half * f[i, d] * inv_m[i]
-                w[i, d] += half * t[i, d] * inv_i[i]
-                dd = v[i, d] * dt
-                x[i, d] += dd
-                disp[i, d] += dd
-            if periodic:
-                x[i, 0] = wrap(x[i, 0], lx)
-                x[i, 1] = wrap(x[i, 1], ly)
-        box[ZTOP] += box[VTOP] * dt
+    kn = par[KN]
+    ks = par[KS]
+    mu = par[MU]
+    kwn = par[KWN]
+    kws = par[KWS]
+    muw = par[MUW]
+    gravity = par[GRAVITY]
+    alpha = par[DAMPING]
+    law = int(par[PS_LAW])
+    wall_law = law if par[PS_WALLS] != 0.0 else 0
+    c = par[PS_C]
+    z = par[PS_Z]
+    rcyl = box[RCYL]
+    zbot = box[ZBOT]
+    for step in range(max(nsteps, 1) if evaluate else nsteps):
+        if not evaluate:
+            for i in prange(n):
+                for d in range(3):
+                    v[i, d] += half * f[i, d] * inv_m[i]
+                    w[i, d] += half * t[i, d] * inv_i[i]
+                    dd = v[i, d] * dt
+                    x[i, d] += dd
+                    disp[i, d] += dd
+                if periodic:
+                    x[i, 0] = wrap(x[i, 0], lx)
+                    x[i, 1] = wrap(x[i, 1], ly)
+            box[ZTOP] += box[VTOP] * dt
+        ztop = box[ZTOP]
+        vtop = box[VTOP]
+        # pair pass: each pair writes only its own entries
         for k in prange(npair):
-            pair_contact(k, x, v, w, r, pi, pj, hs, hd, pF, pC, pl, pfn, parea, par, box, dt)
+            i = pi[k]
+            j = pj[k]
+            d0 = x[i, 0] - x[j, 0]
+            d1 = x[i, 1] - x[j, 1]
+            d2 = x[i, 2] - x[j, 2]
+            if periodic:
+                d0 = minimum_image(d0, lx)
+                d1 = minimum_image(d1, ly)
+            (touch, fn, F0, F1, F2, C0, C1, C2, li, lj, area, s0, s1, s2, dl) = pair_force(
+                d0, d1, d2, r[i], r[j], v[i, 0], v[i, 1], v[i, 2], v[j, 0], v[j, 1], v[j, 2],
+                w[i, 0], w[i, 1], w[i, 2], w[j, 0], w[j, 1], w[j, 2],
+                hs[k, 0], hs[k, 1], hs[k, 2], hd[k], kn, ks, mu, law, c, z, hist_dt)
+            hs[k, 0] = s0
+            hs[k, 1] = s1
+            hs[k, 2] = s2
+            hd[k] = dl
+            pF[k, 0] = F0
+            pF[k, 1] = F1
+            pF[k, 2] = F2
+            pC[k, 0] = C0
+            pC[k, 1] = C1
+            pC[k, 2] = C2
+            pl[k, 0] = li
+            pl[k, 1] = lj
+            pfn[k] = fn
+            parea[k] = area
+        # particle pass: sums over the particle's pairs in a fixed order, walls, gravity
         for i in prange(n):
-            particle_forces(i, x, v, w, r, m, f, t, row_ptr, col_ptr, col_idx, pF, pC, pl, pfn,
-                            ws, wd, wfn, par, box, dt, guard)
-            for d in range(3):
-                v[i, d] += half * f[i, d] * inv_m[i]
-                w[i, d] += half * t[i, d] * inv_i[i]
+            f0 = 0.0
+            f1 = 0.0
+            f2 = 0.0
+            c0 = 0.0
+            c1 = 0.0
+            c2 = 0.0
+            fmax = 0.0
+            for k in range(row_ptr[i], row_ptr[i + 1]):
+                fmax = max(fmax, pfn[k])
+                f0 += pF[k, 0]
+                f1 += pF[k, 1]
+                f2 += pF[k, 2]
+                arm = pl[k, 0]
+                c0 += arm * pC[k, 0]
+                c1 += arm * pC[k, 1]
+                c2 += arm * pC[k, 2]
+            for q in range(col_ptr[i], col_ptr[i + 1]):
+                k = col_idx[q]
+                fmax = max(fmax, pfn[k])
+                f0 -= pF[k, 0]
+                f1 -= pF[k, 1]
+                f2 -= pF[k, 2]
+                arm = pl[k, 1]
+                c0 += arm * pC[k, 0]
+                c1 += arm * pC[k, 1]
+                c2 += arm * pC[k, 2]
+            t0 = -c0
+            t1 = -c1
+            t2 = -c2
+            ri = r[i]
+            wmax = 0.0
+            for slot in range(nwall):
+                h, nx, ny, nz, vz = _wall_geometry(slot, x[i, 0], x[i, 1], x[i, 2], zbot, ztop,
+                                                   vtop, rcyl)
+                (fn, a0, a1, a2, b0, b1, b2, s0, s1, s2, dl) = wall_force(
+                    h, nx, ny, nz, ri, v[i, 0], v[i, 1], v[i, 2], w[i, 0], w[i, 1], w[i, 2], vz,
+                    ws[i, slot, 0], ws[i, slot, 1], ws[i, slot, 2], wd[i, slot],
+                    kwn, kws, muw, wall_law, c, z, hist_dt)
+                ws[i, slot, 0] = s0
+                ws[i, slot, 1] = s1
+                ws[i, slot, 2] = s2
+                wd[i, slot] = dl
+                wfn[i, slot] = fn
+                wmax = max(wmax, fn)
+                f0 += a0
+                f1 += a1
+                f2 += a2
+                t0 += b0
+                t1 += b1
+                t2 += b2
+            f2 -= m[i] * gravity
+            if alpha > 0.0:
+                f0 = local_damping(f0, v[i, 0], alpha)
+                f1 = local_damping(f1, v[i, 1], alpha)
+                f2 = local_damping(f2, v[i, 2], alpha)
+                t0 = local_damping(t0, w[i, 0], alpha)
+                t1 = local_damping(t1, w[i, 1], alpha)
+                t2 = local_damping(t2, w[i, 2], alpha)
+            guard[i] = max(fmax / kn, wmax / kwn) / ri
+            f[i, 0] = f0
+            f[i, 1] = f1
+            f[i, 2] = f2
+            t[i, 0] = t0
+            t[i, 1] = t1
+            t[i, 2] = t2
+            if not evaluate:
+                for d in range(3):
+                    v[i, d] += half * f[i, d] * inv_m[i]
+                    w[i, d] += half * t[i, d] * inv_i[i]
         _measure_walls(wfn, box)
+        if evaluate:
+            return 0
         _servo(box, info)
         maxd = 0.0
         for i in range(n):
@@ -205,8 +340,6 @@ def _variant(func, suffix):
 
 _measure_walls = njit(cache=True, inline="always")(_measure_walls)
 _servo = njit(cache=True, inline="always")(_servo)
-evaluate_forces_serial = njit(cache=True)(_variant(evaluate_forces, "_serial"))
-evaluate_forces_parallel = njit(cache=True, parallel=True)(_variant(evaluate_forces, "_parallel"))
 advance_serial = njit(cache=True)(_variant(advance, "_serial"))
 advance_parallel = njit(cache=True, parallel=True)(_variant(advance, "_parallel"))
 
@@ -214,8 +347,8 @@ advance_parallel = njit(cache=True, parallel=True)(_variant(advance, "_parallel"
 PARALLEL_MIN_PARTICLES = 2000
 
 
-def kernels(n_particles: int):
-    """The (advance, evaluate_forces) pair to use for a system of this size."""
+def kernel(n_particles: int):
+    """The compiled loop to use for a system of this size."""
     if n_particles >= PARALLEL_MIN_PARTICLES and numba.get_num_threads() > 1:
-        return advance_parallel, evaluate_forces_parallel
-    return advance_serial, evaluate_forces_serial
+        return advance_parallel
+    return advance_serial

@@ -173,11 +173,15 @@ class State:
         Nothing advances: tangential springs are only rotated into the current
         tangent plane and capped by the slider, as the next step would do.
         """
-        engine.kernels(self.n)[1](
-            self.x, self.v, self.w, self.f, self.t, self.r, self.m,
+        self._kernel(0, True)
+
+    def _kernel(self, nsteps: int, evaluate: bool = False) -> int:
+        return engine.kernel(self.n)(
+            nsteps, self.x, self.v, self.w, self.f, self.t, self.disp,
+            self.r, self.m, self.inv_m, self.inv_i,
             self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_idx,
             self.hs, self.hd, self.pF, self.pC, self.pl, self.pfn, self.parea,
-            self.ws, self.wd, self.wfn, self.par, self.box, self.guard,
+            self.ws, self.wd, self.wfn, self.par, self.box, self.guard, self.info, evaluate,
         )
 
     def advance(self, nsteps: int) -> None:
@@ -188,16 +192,9 @@ class State:
         """
         done = 0
         info = self.info
-        advance = engine.kernels(self.n)[0]
         while done < nsteps:
             info[engine.INFO_REBUILD] = 0.0
-            k = advance(
-                nsteps - done, self.x, self.v, self.w, self.f, self.t, self.disp,
-                self.r, self.m, self.inv_m, self.inv_i,
-                self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_idx,
-                self.hs, self.hd, self.pF, self.pC, self.pl, self.pfn, self.parea,
-                self.ws, self.wd, self.wfn, self.par, self.box, self.guard, info,
-            )
+            k = self._kernel(nsteps - done)
             done += k
             self.step += k
             if info[engine.INFO_BLOWUP]:

@@ -75,6 +75,21 @@ def write_checkpoint(path: str | Path, state: State, progress: dict, config: str
                            "if any, is kept)") from None
 
 
+def _check_layout(path: Path, arrays: dict) -> None:
+    """The packed arrays must have this version's layout, or the kernels would misread them."""
+    from ipsdem.engine import NINFO
+    from ipsdem.params import NBOX, NPAR
+
+    expected = {"par": (NPAR,), "box": (NBOX,), "info": (NINFO,)}
+    missing = [f.name for f in fields(State) if f.name not in arrays and
+               f.name not in _SCALARS]
+    wrong = [name for name, shape in expected.items()
+             if name in arrays and arrays[name].shape != shape]
+    if missing or wrong:
+        raise ResultsError(f"checkpoint {path} has another layout (missing {missing}, "
+                           f"mis-sized {wrong}): it was written by another build of ipsdem")
+
+
 def read_checkpoint(path: str | Path) -> Checkpoint:
     """Read a checkpoint; a clear :class:`ResultsError` if it is missing, corrupt or foreign."""
     path = Path(path)
@@ -87,6 +102,7 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
                 raise ResultsError(f"checkpoint {path} was written by ipsdem {version}; this is "
                                    f"ipsdem {__version__}, which cannot continue it bit for bit")
             arrays = {name: ds[()] for name, ds in h5["state"].items()}
+            _check_layout(path, arrays)
             scalars = {name: h5.attrs[name].item() for name in _SCALARS}
             state = State(**arrays, **scalars)
             return Checkpoint(
