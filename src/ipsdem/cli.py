@@ -180,9 +180,11 @@ def check(config: Path) -> None:
     click.echo(cfg.to_toml(), nl=False)
 
 
+from ipsdem.experiments.paper import paper_command  # noqa: E402
 from ipsdem.sweep import sweep_command  # noqa: E402
 
 main.add_command(sweep_command)
+main.add_command(paper_command)
 
 if __name__ == "__main__":  # pragma: no cover
     main()

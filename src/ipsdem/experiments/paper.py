@@ -1,0 +1,146 @@
+"""``ipsdem paper A|B|C|D|E``: run one of the paper's simulation sets, then analyse it.
+
+The set's runs are written as plain TOML configs (``DIR/configs``), run as a
+sweep on dask.distributed (a run that another starts from goes first), and
+listed in ``DIR/manifest.json`` with their parameters, outcome and cost;
+then the summary (``summary.json``) and the figures (``figures/``) are made.
+Re-running the same command skips complete runs and resumes interrupted ones.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import click
+import tomli_w
+
+from ipsdem.config import ConfigError, parse_config
+from ipsdem.experiments.presets import SETS, SetPlan, plan
+
+
+def _drop_none(obj):
+    if isinstance(obj, dict):
+        return {k: _drop_none(v) for k, v in obj.items() if v is not None}
+    if isinstance(obj, list):
+        return [_drop_none(v) for v in obj]
+    return obj
+
+
+def write_configs(p: SetPlan, out_dir: Path) -> list[Path]:
+    """The set's runs as TOML files in ``out_dir/configs`` (paths relative to ``out_dir``)."""
+    cdir = out_dir / "configs"
+    cdir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for run in p.runs:
+        cfg = dict(run.config)
+        if cfg["sample"].get("source") == "checkpoint":  # relative to the configs folder
+            cfg = {**cfg, "sample": {**cfg["sample"], "path": f"../{cfg['sample']['path']}"}}
+        parse_config(cfg, base_dir=cdir)  # every preset is a valid configuration
+        path = cdir / f"{run.name}.toml"
+        header = (f"# ipsdem paper {p.key}{' --quick' if p.quick else ''}: {p.title}\n"
+                  f"# run: {run.name}; parameters: {json.dumps(run.params)}\n")
+        path.write_text(header + tomli_w.dumps(_drop_none(cfg)))
+        paths.append(path)
+    return paths
+
+
+def _steps(results: Path) -> int | None:
+    import h5py
+
+    try:
+        with h5py.File(results, "r") as h5:
+            step = h5["timeseries"]["step"]
+            return int(step[-1]) if step.shape[0] else 0
+    except (OSError, KeyError):
+        return None
+
+
+def run_set(p: SetPlan, out_dir: Path, scheduler=None, workers=None,
+            progress: bool = True) -> dict:
+    """Run the set's runs (dependencies first); write and return the manifest."""
+    from ipsdem.sweep import run_sweep
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_configs(p, out_dir)
+    outcomes = {}
+    waves = [[r for r in p.runs if r.depends_on is None],
+             [r for r in p.runs if r.depends_on is not None]]
+    for wave in waves:
+        if not wave:
+            continue
+        ready = [r for r in wave if r.depends_on is None or
+                 outcomes.get(r.depends_on) is not None and outcomes[r.depends_on].ok]
+        cases = [(r.name, parse_config(r.config, base_dir=out_dir)) for r in ready]
+        for res in run_sweep(cases, out_dir, scheduler=scheduler, workers=workers,
+                             progress=progress):
+            outcomes[res.name] = res
+    runs = []
+    for r in p.runs:
+        res = outcomes.get(r.name)
+        results = out_dir / f"{r.name}.h5"
+        runs.append({
+            "name": r.name,
+            "results": results.name,
+            "params": r.params,
+            "status": res.status if res is not None else "not run (its sample failed)",
+            "error": res.error if res is not None else None,
+            "wall_seconds": res.seconds if res is not None else 0.0,
+            "steps": _steps(results),
+        })
+    manifest = {"set": p.key, "quick": p.quick, "title": p.title, "runs": runs,
+                "real": p.real, "written": time.strftime("%Y-%m-%d %H:%M:%S")}
+    (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    return manifest
+
+
+@click.command("paper")
+@click.argument("set_key", metavar="SET", type=click.Choice(sorted(SETS), case_sensitive=False))
+@click.option("--quick", is_flag=True,
+              help="The same set smaller (fewer spheres, fewer runs, a shorter creep): minutes.")
+@click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=None, help="Directory for configs, results, figures and summary "
+                                 "(default: paper-SET or paper-SET-quick).")
+@click.option("--configs-only", is_flag=True,
+              help="Only write the set's TOML configs (to run or change by hand).")
+@click.option("--scheduler", default=None,
+              help="Address of an existing dask scheduler (default: a local cluster).")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Worker processes of the local cluster (default: one per core).")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
+def paper_command(set_key: str, quick: bool, out_dir: Path | None, configs_only: bool,
+                  scheduler: str | None, workers: int | None, quiet: bool) -> None:
+    """Run one of the paper's simulation sets A-E, then its summary and figures."""
+    p = plan(set_key, quick)
+    out_dir = out_dir or Path(f"paper-{p.key}{'-quick' if quick else ''}")
+    mode = "quick (smaller than the paper's)" if quick else "full size (the paper's)"
+    try:
+        if configs_only:
+            paths = write_configs(p, out_dir)
+            click.echo(f"{p.title}, {mode}: wrote {len(paths)} configs to {out_dir / 'configs'}")
+            return
+        click.echo(f"{p.title}: {len(p.runs)} runs, {mode}, into {out_dir}")
+        manifest = run_set(p, out_dir, scheduler=scheduler, workers=workers,
+                           progress=not quiet)
+    except ConfigError as err:
+        raise click.ClickException(str(err)) from None
+    failed = [r for r in manifest["runs"] if r["status"] != "complete"]
+    _analyse(out_dir)
+    click.echo(f"{len(manifest['runs']) - len(failed)} of {len(manifest['runs'])} runs complete "
+               f"({mode}); manifest, summary and figures in {out_dir}")
+    if failed:
+        for r in failed:
+            click.echo(f"  {r['name']}: {r['status']} {r['error'] or ''}", err=True)
+        raise SystemExit(1)
+
+
+def _analyse(out_dir: Path) -> None:
+    """Summary numbers and figures of a set directory (skipped if the plotting is absent)."""
+    try:
+        from ipsdem.experiments.summary import summarize
+        from ipsdem.plotting.figures import make_figures
+    except ImportError:  # pragma: no cover - both ship with the package
+        return
+    summarize(out_dir)
+    make_figures(out_dir)

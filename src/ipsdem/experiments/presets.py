@@ -1,0 +1,183 @@
+"""The paper's simulation sets A to E (physics.md section 5) as plain configurations.
+
+Each set is a list of independent runs.  A run makes its own sample (random
+insertion, settling under gravity, dry load cycling at its test stress,
+loading) and then creeps at constant stress with pressure solution on -- the
+paper's procedure.  Set D makes one sample and starts its eight frictions
+from it (``[sample] source = "checkpoint"``).
+
+Creep uses the adaptive (quasi-static) Z of :mod:`ipsdem.scaling`, starting
+from the paper's model Z; results are compared in dimensionless units, which
+do not depend on Z.  ``quick`` gives the same set smaller: fewer spheres,
+fewer runs, a shorter creep; its numbers are then taken where the runs got to.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+K = 2.65e9  # N/m, every set (paper Table 2)
+DENSITY = 2100.0  # kg/m^3
+HALITE_40C = {"material": "halite", "temperature": 313.15}
+
+
+@dataclass
+class RunSpec:
+    name: str
+    config: dict
+    params: dict
+    depends_on: str | None = None  # a run whose results this one starts from
+
+
+@dataclass
+class SetPlan:
+    key: str
+    title: str
+    quick: bool
+    runs: list[RunSpec] = field(default_factory=list)
+    real: dict | None = None
+
+
+def _fmt(v: float) -> str:
+    return f"{v:g}"
+
+
+def _making(stress: float, cycles: int | None, settle_steps: int) -> list[dict]:
+    """Sample making: settle under gravity with damping, cycle 1x-10x, load (paper 3.4)."""
+    phases = [{"name": "settle", "kind": "settle", "until": {"steps": settle_steps}}]
+    if cycles:
+        phases.append({"name": "cycle", "kind": "cycle", "stress": stress, "damping": 0.1,
+                       "tolerance": 0.001, "max_cycles": cycles,
+                       "until": {"steps": 200000 * cycles}})
+    phases.append({"name": "load", "kind": "load", "stress": stress, "damping": 0.1,
+                   "until": {"settled": 1e-5, "steps": 200000}})
+    return phases
+
+
+def _creep(stress: float, until: dict) -> dict:
+    return {"name": "creep", "kind": "hold", "stress": stress, "pressure_solution": True,
+            "until": until}
+
+
+def _base(count: int, radius: dict, domain: dict, friction: float, wall_friction: float,
+          z: float, seed: int, real: dict | None = None) -> dict:
+    ps = {"law": "diffusion", "z": z, "scaling": "adaptive",
+          "adaptive": {"inertial_number": 1e-4}}
+    if real is not None:
+        ps["real"] = real
+    return {
+        "sample": {"source": "random", "count": count, "radius": radius, "solid_fraction": 0.3},
+        "domain": {**domain, "bottom": 0.0},
+        "material": {"density": DENSITY, "normal_stiffness": K, "friction": friction},
+        "walls": {"stiffness": K, "friction": wall_friction},
+        "pressure_solution": ps,
+        "output": {"sample_every": 500, "snapshot_porosity": 0.005, "checkpoint_minutes": 10.0},
+        "run": {"seed": seed},
+    }
+
+
+def _periodic(count: int, diameter: float, count_full: int, diameters: float = 15.0) -> dict:
+    """A periodic box of ``diameters`` grain diameters for ``count_full`` grains, scaled
+    to keep the sample's shape for ``count`` grains."""
+    side = diameters * diameter * (count / count_full) ** (1.0 / 3.0)
+    return {"lateral": "periodic", "size": [side, side]}
+
+
+def set_a(quick: bool) -> SetPlan:
+    """20,000 spheres, radii 1.00-1.12 in a cylinder of radius 34.127; 1.08 MPa; mu 0.6/0.1."""
+    count = 2000 if quick else 20000
+    radius = 34.127 * math.sqrt(count / 20000)
+    real = {"radius": 31.5e-6, **HALITE_40C}  # r_min = 1 stands for 31.5 um (Table 1)
+    cfg = _base(count, {"distribution": "uniform", "min": 1.0, "max": 1.12},
+                {"lateral": "cylinder", "radius": radius}, 0.6, 0.1, 1e-13, 1, real)
+    until = {"strain": 0.05, "steps": 400000} if quick else {"porosity": 0.30}
+    cfg["phase"] = _making(1.08e6, 10, 400000) + [_creep(1.08e6, until)]
+    plan = SetPlan("A", "Set A: comparison with wet halite (20,000 spheres, cylinder)", quick,
+                   real={"radius": 31.5e-6, "temperature": 313.15, "material": "halite"})
+    plan.runs.append(RunSpec("A", cfg, {"stress": 1.08e6, "friction": 0.6, "count": count}))
+    return plan
+
+
+def set_b(quick: bool) -> SetPlan:
+    """4,500 spheres of radius 0.5, periodic; 0.1-1.0 MPa; mu 0.01 and 0.6."""
+    count = 400 if quick else 4500
+    stresses = [1e5, 3.2e5, 1e6] if quick else [1e5, 1.8e5, 3.2e5, 5.6e5, 1e6]
+    plan = SetPlan("B", "Set B: stress dependence (4,500 spheres of radius 0.5)", quick)
+    until = {"strain": 0.04, "steps": 400000} if quick else {"porosity": 0.30}
+    for mu in (0.01, 0.6):
+        for s in stresses:
+            cfg = _base(count, {"distribution": "constant", "value": 0.5},
+                        _periodic(count, 1.0, 4500), mu, 0.0, 1e-13, 1)
+            cfg["phase"] = _making(s, 3 if quick else 5, 300000) + [_creep(s, until)]
+            plan.runs.append(RunSpec(f"B_stress={_fmt(s)}_friction={mu}", cfg,
+                                     {"stress": s, "friction": mu, "radius": 0.5,
+                                      "count": count}))
+    return plan
+
+
+def set_c(quick: bool) -> SetPlan:
+    """4,500 spheres of one radius a run, 0.1-1.0; 1 MPa; mu 0.01 and 0.6; Z 1e-14."""
+    count = 400 if quick else 4500
+    radii = [0.1, 0.32, 1.0] if quick else [0.1, 0.18, 0.32, 0.56, 1.0]
+    plan = SetPlan("C", "Set C: grain-size dependence (4,500 spheres a run)", quick)
+    until = {"strain": 0.04, "steps": 400000} if quick else {"porosity": 0.30}
+    for mu in (0.01, 0.6):
+        for r in radii:
+            cfg = _base(count, {"distribution": "constant", "value": r},
+                        _periodic(count, 2 * r, 4500), mu, 0.0, 1e-14, 1)
+            cfg["phase"] = _making(1e6, 3 if quick else 5, 300000) + [_creep(1e6, until)]
+            plan.runs.append(RunSpec(f"C_radius={_fmt(r)}_friction={mu}", cfg,
+                                     {"radius": r, "friction": mu, "stress": 1e6,
+                                      "count": count}))
+    return plan
+
+
+def set_d(quick: bool) -> SetPlan:
+    """One sample (4,500 spheres of radius 1, made at mu 0.01), crept at 8 frictions, 1 MPa."""
+    count = 400 if quick else 4500
+    frictions = [0.01, 0.1, 0.3, 1.0] if quick else [0.01, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0]
+    plan = SetPlan("D", "Set D: effect of friction (one sample, eight frictions)", quick)
+    sample = _base(count, {"distribution": "constant", "value": 1.0},
+                   _periodic(count, 2.0, 4500), 0.01, 0.0, 1e-13, 1)
+    sample["phase"] = _making(1e6, 3 if quick else 5, 300000)
+    plan.runs.append(RunSpec("D_sample", sample, {"friction": 0.01, "role": "sample",
+                                                  "count": count}))
+    # 1,000 model seconds at the paper's Z = 1e-13 and 1 MPa, r = 1: t* = 1e-4
+    until = {"strain": 0.04, "steps": 400000} if quick else {"time_star": 1e-4}
+    for mu in frictions:
+        cfg = {k: copy.deepcopy(v) for k, v in sample.items() if k != "phase"}
+        cfg["sample"] = {"source": "checkpoint", "path": "D_sample.h5"}
+        cfg["domain"] = {"lateral": "periodic"}
+        cfg["material"]["friction"] = mu
+        cfg["phase"] = [{"name": "load", "kind": "load", "stress": 1e6, "damping": 0.1,
+                         "until": {"settled": 1e-5, "steps": 100000}}, _creep(1e6, until)]
+        plan.runs.append(RunSpec(f"D_friction={mu}", cfg, {"friction": mu, "stress": 1e6,
+                                                           "count": count},
+                                 depends_on="D_sample"))
+    return plan
+
+
+def set_e(quick: bool) -> SetPlan:
+    """10,000 spheres, Gaussian radii (mean 1, cv 0-0.4, clipped at +-2 cv); 5 MPa; mu 0.6."""
+    count = 500 if quick else 10000
+    cvs = [0.0, 0.2, 0.4] if quick else [0.0, 0.1, 0.2, 0.3, 0.4]
+    plan = SetPlan("E", "Set E: width of the grain-size distribution (10,000 spheres)", quick)
+    until = {"strain": 0.06, "steps": 400000} if quick else {"porosity": 0.20}
+    for cv in cvs:
+        radius = ({"distribution": "constant", "value": 1.0} if cv == 0 else
+                  {"distribution": "gaussian", "mean": 1.0, "cv": cv, "clip": 2.0})
+        # the box holds the same volume of solid whatever the spread
+        cfg = _base(count, radius, _periodic(count, 2.0, 10000, 15.0), 0.6, 0.0, 1e-13, 1)
+        cfg["phase"] = _making(5e6, None, 300000) + [_creep(5e6, until)]
+        plan.runs.append(RunSpec(f"E_cv={_fmt(cv)}", cfg, {"cv": cv, "stress": 5e6,
+                                                          "friction": 0.6, "count": count}))
+    return plan
+
+
+SETS = {"A": set_a, "B": set_b, "C": set_c, "D": set_d, "E": set_e}
+
+
+def plan(key: str, quick: bool = False) -> SetPlan:
+    return SETS[key.upper()](quick)
