@@ -252,7 +252,7 @@ def _h5_attrs(path: Path, names: tuple[str, ...]) -> dict | None:
     if not path.exists():
         return None
     try:
-        with h5py.File(path, "r") as h5:
+        with h5py.File(path, "r", locking=False) as h5:
             return {n: (h5.attrs[n].decode() if isinstance(h5.attrs[n], bytes)
                         else str(h5.attrs[n])) for n in names if n in h5.attrs}
     except (OSError, KeyError, ValueError):
@@ -324,7 +324,7 @@ def _complete_line(results: Path) -> str:
     import h5py
 
     try:
-        with h5py.File(results, "r") as h5:
+        with h5py.File(results, "r", locking=False) as h5:
             ts = h5["timeseries"]
             last = {n: ts[n][-1] for n in ("step", "time", "porosity", "wall_stress")}
         return (f"complete: {int(last['step'])} steps, model time {last['time']:.6g} s, "

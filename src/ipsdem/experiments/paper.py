@@ -50,7 +50,7 @@ def _steps(results: Path) -> int | None:
     import h5py
 
     try:
-        with h5py.File(results, "r") as h5:
+        with h5py.File(results, "r", locking=False) as h5:
             step = h5["timeseries"]["step"]
             return int(step[-1]) if step.shape[0] else 0
     except (OSError, KeyError):

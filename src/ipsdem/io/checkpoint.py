@@ -53,7 +53,7 @@ def write_checkpoint(path: str | Path, state: State, progress: dict, config: str
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     try:
-        with h5py.File(tmp, "w") as h5:
+        with h5py.File(tmp, "w", locking=False) as h5:
             h5.attrs["ipsdem_version"] = __version__
             h5.attrs["config"] = config
             h5.attrs["progress"] = json.dumps(progress)
@@ -96,7 +96,7 @@ def read_checkpoint(path: str | Path) -> Checkpoint:
     if not path.exists():
         raise ResultsError(f"no checkpoint {path}: the run cannot be resumed")
     try:
-        with h5py.File(path, "r") as h5:
+        with h5py.File(path, "r", locking=False) as h5:
             version = str(h5.attrs["ipsdem_version"])
             if version.split(".")[:2] != __version__.split(".")[:2]:
                 raise ResultsError(f"checkpoint {path} was written by ipsdem {version}; this is "

@@ -12,7 +12,9 @@ Layout::
     /cycles/<name>          one row per load cycle: phase, cycle, porosity, time
 
 The file is flushed after every sample, so a crash loses at most the
-samples not yet taken; a resumed run rebuilds it from its checkpoint.
+samples not yet taken; a resumed run rebuilds it from its checkpoint.  Files
+are opened without HDF5's file lock, so that a running run's results can be
+read (as of its last flush) while it writes them.
 """
 
 from __future__ import annotations
@@ -60,7 +62,7 @@ class ResultsWriter:
         self.path = Path(path)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.h5 = h5py.File(self.path, "w")
+            self.h5 = h5py.File(self.path, "w", locking=False)
         except OSError as err:
             raise ResultsError(f"cannot write results to {self.path}: {err}") from None
         self.h5.attrs["config"] = config_toml
@@ -96,7 +98,7 @@ class ResultsWriter:
                 ds[:] = arr
         copied = 0
         try:
-            with h5py.File(path, "r") as old:
+            with h5py.File(path, "r", locking=False) as old:
                 for k in range(nsnap):
                     old.copy(old["snapshots"][str(k)], writer.h5["snapshots"], name=str(k))
                     copied += 1
@@ -107,7 +109,7 @@ class ResultsWriter:
         writer.h5.close()
         os.replace(tmp, path)
         writer.path = path
-        writer.h5 = h5py.File(path, "a")
+        writer.h5 = h5py.File(path, "a", locking=False)
         writer.h5.attrs["status"] = "running"
         return writer
 
@@ -183,7 +185,7 @@ def read_results(path: str | Path) -> Results:
     """
     path = Path(path)
     try:
-        h5 = h5py.File(path, "r")
+        h5 = h5py.File(path, "r", locking=False)
     except (OSError, FileNotFoundError) as err:
         raise ResultsError(f"cannot read results file {path}: {err}") from None
     with h5:
