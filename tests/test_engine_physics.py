@@ -432,3 +432,29 @@ def test_bitwise_reproducible_across_thread_counts(cylinder, monkeypatch):
     for name in ("x", "v", "w", "f", "t", "disp", "pi", "pj", "row_ptr", "col_ptr", "col_idx",
                  "hs", "hd", "pF", "pC", "pfn", "parea", "ws", "wd", "wfn", "box"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+@pytest.mark.usefixtures("one_thread")
+def test_cell_sorting_changes_storage_not_physics(monkeypatch):
+    """Re-sorting particles in cell order at rebuilds gives the same motion, by identity.
+
+    Sums are taken in another order, so the trajectories agree to round-off
+    (1e-9 relative), not bit for bit; contact history survives the re-sorting.
+    """
+    import ipsdem.state
+
+    runs = {}
+    for sort in (False, True):
+        monkeypatch.setattr(ipsdem.state, "SORT_MIN_PARTICLES", 0 if sort else 10**9)
+        st = _busy_state(cylinder=False)
+        st.advance(800)
+        assert st.rebuilds > 2
+        runs[sort] = st
+    a, b = runs[False], runs[True]
+    assert not np.array_equal(b.ids, np.arange(b.n))
+    scale = np.abs(a.x).max()
+    np.testing.assert_allclose(b.by_id(b.x), a.by_id(a.x), rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(b.by_id(b.v), a.by_id(a.v), rtol=0,
+                               atol=1e-9 * np.abs(a.v).max())
+    np.testing.assert_allclose(b.by_id(b.w), a.by_id(a.w), rtol=0,
+                               atol=1e-9 * np.abs(a.w).max())

@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ipsdem import params as P
-from ipsdem.neighbors import brute_force_pairs, build_pairs, carry_history
+from ipsdem.neighbors import brute_force_pairs, build_pairs, canonical_keys, carry_history
 
 SETTINGS = settings(max_examples=50, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -187,7 +187,8 @@ def test_carry_history_follows_keys(case):
     old_keys = (oi * n + oj).astype(np.int64)  # sorted, as triu_indices gives row-major order
     old_s = rng.normal(size=(len(oi), 3))
     old_d = rng.uniform(size=len(oi))
-    s, d = carry_history(old_keys, old_s, old_d, ni.astype(np.int64), nj.astype(np.int64), n)
+    ids = np.arange(n, dtype=np.int64)
+    s, d = carry_history(old_keys, old_s, old_d, ni.astype(np.int64), nj.astype(np.int64), ids, n)
     assert s.shape == (len(ni), 3) and d.shape == (len(ni),)
     lookup = {int(k): q for q, k in enumerate(old_keys)}
     for k in range(len(ni)):
@@ -198,9 +199,40 @@ def test_carry_history_follows_keys(case):
             assert np.array_equal(s[k], old_s[q]) and d[k] == old_d[q]
 
 
-def test_state_rebuild_carries_history_by_key():
+@SETTINGS
+@given(history_cases())
+def test_carry_history_follows_identity_and_orientation(case):
+    """Particles stored in another order: history follows identities; springs flip sign
+    when a pair is stored the other way round."""
+    n, oi, oj, ni, nj, rng = case
+    ids = rng.permutation(n).astype(np.int64)  # identity of the particle at each position
+    old_s = rng.normal(size=(len(oi), 3))
+    old_d = rng.uniform(size=len(oi))
+    # the old list in canonical orientation, keyed by identity (here: positions = identities)
+    old_keys = (oi * n + oj).astype(np.int64)
+    # the new list: positions whose identities form the pairs (ni, nj) of identities
+    where = np.argsort(ids)  # position of each identity
+    a, b = where[ni], where[nj]
+    pi, pj = np.minimum(a, b).astype(np.int64), np.maximum(a, b).astype(np.int64)
+    s, d = carry_history(old_keys, old_s, old_d, pi, pj, ids, n)
+    keys, sign = canonical_keys(pi, pj, ids, n)
+    lookup = {int(k): q for q, k in enumerate(old_keys)}
+    for k in range(len(pi)):
+        q = lookup.get(int(keys[k]))
+        if q is None:
+            assert np.all(s[k] == 0.0) and d[k] == 0.0
+        else:
+            assert np.array_equal(s[k], sign[k] * old_s[q]) and d[k] == old_d[q]
+
+
+@pytest.mark.parametrize("sort", [False, True], ids=["stored-order", "cell-sorted"])
+def test_state_rebuild_carries_history_by_key(sort, monkeypatch):
     """End to end: State.rebuild keeps the history of pairs that stay listed."""
+    import ipsdem.state
     from ipsdem.state import State
+
+    if sort:  # re-sort the particles in cell order at every rebuild
+        monkeypatch.setattr(ipsdem.state, "SORT_MIN_PARTICLES", 0)
 
     par = P.empty_par()
     par[P.KN] = par[P.KS] = par[P.KWN] = par[P.KWS] = 1e6
@@ -219,18 +251,23 @@ def test_state_rebuild_carries_history_by_key():
     assert len(stt.pi) > 20
     stt.hs = rng.normal(size=stt.hs.shape)
     stt.hd = rng.uniform(size=stt.hd.shape)
-    before = {int(k): (stt.hs[q].copy(), stt.hd[q]) for q, k in enumerate(stt.pair_keys())}
+    keys, sign = canonical_keys(stt.pi, stt.pj, stt.ids, stt.n)
+    before = {int(k): (sign[q] * stt.hs[q], stt.hd[q]) for q, k in enumerate(keys)}
     # move a third of the particles far away: some pairs vanish, others appear
     movers = rng.choice(150, 50, replace=False)
     stt.x[movers, 0] = (stt.x[movers, 0] + 13.7) % 30.0
     stt.rebuild()
+    if sort:
+        assert not np.array_equal(stt.ids, np.arange(150))
     bi, bj = brute_force_pairs(stt.x, stt.r, box, par[P.SKIN])
     assert pair_set(stt.pi, stt.pj) == pair_set(bi, bj)
     kept = 0
-    for q, k in enumerate(stt.pair_keys()):
+    keys, sign = canonical_keys(stt.pi, stt.pj, stt.ids, stt.n)
+    for q, k in enumerate(keys):
         if int(k) in before:
             kept += 1
-            assert np.array_equal(stt.hs[q], before[int(k)][0]) and stt.hd[q] == before[int(k)][1]
+            assert np.array_equal(sign[q] * stt.hs[q], before[int(k)][0])
+            assert stt.hd[q] == before[int(k)][1]
         else:
             assert np.all(stt.hs[q] == 0.0) and stt.hd[q] == 0.0
     assert 0 < kept < len(stt.pi)

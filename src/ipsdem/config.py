@@ -344,15 +344,21 @@ VARIANTS = {"lattice", "file", "random", "checkpoint", "periodic", "cylinder",
             *DISTRIBUTION_NAMES}
 
 
+#: tables chosen by a discriminator; pydantic puts the chosen variant's tag in the path
+DISCRIMINATED = {"sample", "domain", "radius"}
+
+
 def _path(loc: tuple) -> str:
     out = ""
+    prev = None
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part in VARIANTS:
-            continue  # pydantic's name for the chosen variant, not a key
+        elif prev in DISCRIMINATED and part in VARIANTS:
+            pass  # the variant's tag, not a key
         else:
             out += ("." if out else "") + str(part)
+        prev = part
     return out or "(top level)"
 
 

@@ -177,26 +177,63 @@ def build_pairs(x, r, box, skin):
     return pi, pj, row_ptr, col_ptr, col_idx
 
 
-@njit(cache=True, parallel=True)
-def carry_history(old_keys, old_s, old_delta, pi, pj, n):
-    """Contact history of the new list, looked up by pair key in the old one.
+@njit(cache=True)
+def canonical_keys(pi, pj, ids, n):
+    """History keys of listed pairs by particle identity: ``min(id) * N + max(id)``.
 
-    Pairs new to the list start with zero history.  ``old_keys`` must be
-    sorted (they are, as built by :func:`build_pairs`).
+    Also returns the sign of each pair's orientation relative to the
+    canonical one (``+1`` when ``ids[pi] < ids[pj]``): the tangential spring
+    of a pair flips sign when the pair is stored the other way round.
+    """
+    npair = pi.shape[0]
+    keys = np.empty(npair, dtype=np.int64)
+    sign = np.empty(npair)
+    for k in range(npair):
+        a = ids[pi[k]]
+        b = ids[pj[k]]
+        if a < b:
+            keys[k] = a * n + b
+            sign[k] = 1.0
+        else:
+            keys[k] = b * n + a
+            sign[k] = -1.0
+    return keys, sign
+
+
+@njit(cache=True, parallel=True)
+def carry_history(old_keys, old_s, old_delta, pi, pj, ids, n):
+    """Contact history of a new list, looked up by pair key in the old one.
+
+    ``old_keys`` (sorted) are canonical keys (see :func:`canonical_keys`) and
+    ``old_s`` the tangential springs in canonical orientation.  Pairs new to
+    the list start with zero history.
     """
     npair = pi.shape[0]
     s = np.zeros((npair, 3))
     delta = np.zeros(npair)
     nold = old_keys.shape[0]
     for k in prange(npair):
-        key = pi[k] * n + pj[k]
+        a = ids[pi[k]]
+        b = ids[pj[k]]
+        key = a * n + b if a < b else b * n + a
+        flip = 1.0 if a < b else -1.0
         q = np.searchsorted(old_keys, key)
         if q < nold and old_keys[q] == key:
-            s[k, 0] = old_s[q, 0]
-            s[k, 1] = old_s[q, 1]
-            s[k, 2] = old_s[q, 2]
+            s[k, 0] = flip * old_s[q, 0]
+            s[k, 1] = flip * old_s[q, 1]
+            s[k, 2] = flip * old_s[q, 2]
             delta[k] = old_delta[q]
     return s, delta
+
+
+@njit(cache=True)
+def spatial_order(x, r, box, skin):
+    """A permutation of the particles in cell order (the neighbour grid's cells,
+    x slowest, z fastest), so that neighbours in space are near in memory."""
+    periodic, lo, size, nc = _grid(x, r, box, skin)
+    cell = _cell_of(x, lo, size, nc, periodic)
+    flat = (cell[:, 0] * nc[1] + cell[:, 1]) * nc[2] + cell[:, 2]
+    return np.argsort(flat, kind="mergesort")
 
 
 def brute_force_pairs(x, r, box, skin):

@@ -49,7 +49,8 @@ def _separation(state: State, i: np.ndarray, j: np.ndarray) -> np.ndarray:
 def contacts(state: State) -> dict[str, np.ndarray]:
     """Arrays of the sphere-sphere contacts (pairs whose spheres intersect).
 
-    ``normal`` points from ``j`` to ``i``; ``normal_force`` and
+    ``i`` and ``j`` are particle identities (indices into the arrays of
+    :meth:`State.by_id`); ``normal`` points from ``j`` to ``i``; ``normal_force`` and
     ``tangential_force`` are the forces on ``i`` (N); ``overlap`` the total
     overlap ``dx``, ``dissolved_overlap`` ``delta`` (m), ``contact_area`` the
     lens area ``A`` (m^2).
@@ -63,8 +64,8 @@ def contacts(state: State) -> dict[str, np.ndarray]:
     fvec = state.pF[touch]
     normal_force = fn[:, None] * n
     return {
-        "i": state.pi[touch].copy(),
-        "j": state.pj[touch].copy(),
+        "i": state.ids[state.pi[touch]],
+        "j": state.ids[state.pj[touch]],
         "normal": n,
         "normal_force": normal_force,
         "tangential_force": fvec - normal_force,

@@ -320,7 +320,8 @@ class Simulation:
 
     def snapshot(self, writer: ResultsWriter, phase_index: int) -> None:
         st = self.state
-        particles = {"position": st.x, "radius": st.r, "velocity": st.v}
+        particles = {"position": st.by_id(st.x), "radius": st.by_id(st.r),
+                     "velocity": st.by_id(st.v)}
         attrs = {"time": st.time, "porosity": obs.porosity(st), "step": st.step,
                  "phase": phase_index}
         writer.snapshot(particles, obs.contacts(st), attrs)

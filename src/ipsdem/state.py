@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ipsdem import engine
-from ipsdem.neighbors import build_pairs, carry_history
+from ipsdem.neighbors import build_pairs, canonical_keys, carry_history, spatial_order
 from ipsdem.params import (
     LATERAL,
     LATERAL_PERIODIC,
@@ -28,6 +28,14 @@ from ipsdem.params import (
     VFF,
     VTOP,
 )
+
+
+#: particles from which the arrays are re-sorted in cell order at every rebuild
+SORT_MIN_PARTICLES = 8000
+
+#: the per-particle arrays, permuted together when the particles are re-sorted
+PER_PARTICLE = ("x", "v", "w", "f", "t", "r", "m", "inv_m", "inv_i", "ws", "wd", "wfn",
+                "guard", "ids")
 
 
 class BlowUpError(RuntimeError):
@@ -81,6 +89,7 @@ class State:
     wd: np.ndarray = None
     wfn: np.ndarray = None
     guard: np.ndarray = None
+    ids: np.ndarray = None  # identity of the particle stored at each position
     time: float = 0.0
     step: int = 0
     rebuilds: int = 0
@@ -112,6 +121,7 @@ class State:
         st.wd = np.zeros((n, NWALL))
         st.wfn = np.zeros((n, NWALL))
         st.guard = np.zeros(n)
+        st.ids = np.arange(n, dtype=np.int64)
         st.update_masses()
         st.rebuild(carry=False)
         st.evaluate()
@@ -144,14 +154,36 @@ class State:
         self.inv_i = 1.0 / sphere_inertia(self.r, self.m)
 
     def pair_keys(self) -> np.ndarray:
-        """Key ``i * N + j`` of every listed pair (sorted)."""
-        return self.pi * self.n + self.pj
+        """Key ``min(id) * N + max(id)`` of every listed pair, by particle identity."""
+        return canonical_keys(self.pi, self.pj, self.ids, self.n)[0]
+
+    def by_id(self, arr: np.ndarray) -> np.ndarray:
+        """A per-particle array in the order of particle identity (as created)."""
+        out = np.empty_like(arr)
+        out[self.ids] = arr
+        return out
+
+    def _reorder(self) -> None:
+        """Store the particles in cell order, for locality (large systems only)."""
+        order = spatial_order(self.x, self.r, self.box, self.par[SKIN])
+        for name in PER_PARTICLE:
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
 
     def rebuild(self, carry: bool = True) -> None:
-        """New neighbour list; contact history carried over by pair key."""
+        """New neighbour list; contact history carried over by pair key.
+
+        Systems of at least ``SORT_MIN_PARTICLES`` are first re-sorted in cell
+        order (the history follows the particles' identities).
+        """
+        if carry and self.pi is not None:
+            keys, sign = canonical_keys(self.pi, self.pj, self.ids, self.n)
+            order = np.argsort(keys, kind="mergesort")
+            old = (keys[order], self.hs[order] * sign[order, None], self.hd[order])
+        if self.n >= SORT_MIN_PARTICLES:
+            self._reorder()
         pi, pj, row_ptr, col_ptr, col_idx = build_pairs(self.x, self.r, self.box, self.par[SKIN])
         if carry and self.pi is not None:
-            hs, hd = carry_history(self.pair_keys(), self.hs, self.hd, pi, pj, self.n)
+            hs, hd = carry_history(*old, pi, pj, self.ids, self.n)
         else:
             hs = np.zeros((len(pi), 3))
             hd = np.zeros(len(pi))
@@ -206,12 +238,12 @@ class State:
                     what = (f"speed {np.linalg.norm(self.v[p]):.3g} m/s (limit run.max_speed = "
                             f"{self.par[MAX_SPEED]:.3g})")
                 raise BlowUpError(
-                    f"numerical blow-up at step {self.step}: particle {p} at "
+                    f"numerical blow-up at step {self.step}: particle {self.ids[p]} at "
                     f"{np.round(self.x[p], 6).tolist()} has {what}; likely causes: a time step "
                     "too large for the stiffness (lower run.dt_factor), a stiffness too high, "
                     "or a servo gain or speed too high (servo.gain_factor, servo.max_speed)",
                     step=self.step,
-                    particle=p,
+                    particle=int(self.ids[p]),
                 )
             if info[engine.INFO_REBUILD]:
                 self.rebuild()

@@ -1,0 +1,429 @@
+"""Summaries, figures and the HTML report on synthetic set directories with known answers,
+and the plots of one real (tiny) run."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from ipsdem.analysis.rates import strain_from_porosity
+from ipsdem.config import loads_config
+from ipsdem.experiments.summary import load_set, summarize
+from ipsdem.io.results import TIMESERIES, ResultsWriter
+from ipsdem.kinetics import z_from_material
+from ipsdem.plotting import make_figures, plot_run
+from ipsdem.plotting.run_plot import plot_command, slice_circles
+from ipsdem.report import report_command, write_report
+from ipsdem.simulation import Simulation
+
+from conftest import lattice_config
+
+COLUMNS = TIMESERIES + ("time_star", "axial_strain_rate_star", "z_model")
+REAL_COLUMNS = COLUMNS + ("time_real", "axial_strain_rate_real")
+PHI0, PHI_INF = 0.40, 0.25
+Z = 1e-13
+
+
+def relaxation_series(k, x_end=2.5, n=1500):
+    """``phi(t*) = phi_inf + (phi0 - phi_inf) exp(-k t*)``, so rate* ~ k at every porosity."""
+    tstar = np.linspace(0.0, x_end / k, n)
+    return tstar, PHI_INF + (PHI0 - PHI_INF) * np.exp(-k * tstar)
+
+
+def exact_rate_star(phi, k):
+    """With the strain counted from PHI0 + 0.01 as write_run does."""
+    return k * (1 - PHI0 - 0.01) * (phi - PHI_INF) / (1 - phi) ** 2
+
+
+def snapshot_data(rng, n, radii, porosity, scale=1.0, spread=0.5, nc=None):
+    """Particles at random and contacts with vertical forces: mean stress ~ scale."""
+    nc = nc or 3 * n
+    i = rng.integers(0, n, nc)
+    j = (i + rng.integers(1, n, nc)) % n
+    fz = scale * rng.lognormal(0.0, spread, nc)
+    fn = np.zeros((nc, 3))
+    fn[:, 2] = fz
+    particles = {"position": rng.uniform(0, 10, (n, 3)), "radius": np.asarray(radii, float),
+                 "velocity": np.zeros((n, 3))}
+    contacts = {"i": i, "j": j, "normal_force": fn, "tangential_force": np.zeros((nc, 3)),
+                "overlap": np.full(nc, 0.01), "dissolved_overlap": np.zeros(nc),
+                "contact_area": np.ones(nc)}
+    return particles, contacts, porosity
+
+
+def write_run(path, tstar, phi, *, stress, r_min=1.0, z=Z, omega=None, snapshots=(),
+              real=None, n_pre=20):
+    """A results file: a dry phase (z_model = 0), then pressure solution with the given series.
+
+    Model time ``t = t* r_min^3 / (Z sigma)`` (fixed Z); ``real`` = (z_real, r_real) adds
+    the real clock.
+    """
+    columns = REAL_COLUMNS if real else COLUMNS
+    t = tstar * r_min**3 / (z * stress)
+    pre = np.linspace(0.0, 1.0, n_pre, endpoint=False)
+    phi_pre = PHI0 + 0.01 - 0.01 * pre
+    n_ps = t.size
+    series = {name: np.zeros(n_pre + n_ps) for name in columns}
+    series["time"] = np.concatenate([pre - 1.0, t])
+    series["step"] = np.arange(n_pre + n_ps)
+    series["porosity"] = np.concatenate([phi_pre, phi])
+    series["axial_strain"] = strain_from_porosity(series["porosity"], PHI0 + 0.01)
+    series["wall_stress"][:] = stress
+    series["phase"] = np.concatenate([np.zeros(n_pre), np.ones(n_ps)])
+    series["coordination"][:] = 5.0
+    series["omega"] = np.concatenate([np.ones(n_pre), np.ones(n_ps) if omega is None else omega])
+    series["time_star"] = np.concatenate([np.zeros(n_pre), tstar])
+    series["axial_strain_rate_star"][:n_pre] = math.nan
+    series["z_model"] = np.concatenate([np.zeros(n_pre), np.full(n_ps, z)])
+    if real:
+        z_real, r_real = real
+        series["time_real"] = np.concatenate(
+            [np.zeros(n_pre), t * (z / r_min**3) / (z_real / r_real**3)])
+    with ResultsWriter(path, "", ["load", "creep"], columns) as w:
+        # the whole series at once into the writer's datasets (as ResultsWriter.rebuild does)
+        for name, arr in series.items():
+            ds = w.h5["timeseries"][name]
+            ds.resize((arr.size,))
+            ds[:] = arr
+        for particles, contacts, p in snapshots:
+            w.snapshot(particles, contacts, {"time": 0.0, "porosity": p, "step": 0, "phase": 1})
+
+
+def write_manifest(set_dir, key, runs, real=None, quick=True):
+    manifest = {"set": key, "quick": quick, "title": f"Set {key}: synthetic test", "runs": [
+        {"name": name, "results": f"{name}.h5", "params": params, "status": "complete",
+         "wall_seconds": 10.0, "steps": 1000} for name, params in runs]}
+    if real:
+        manifest["real"] = real
+    (set_dir / "manifest.json").write_text(json.dumps(manifest))
+    return set_dir
+
+
+# ------------------------------------------------------------------ synthetic sets
+def make_set_b(root, n=1.0, x_end=2.5, friction_factor=3.0):
+    """rate/Z ~ stress^n at both frictions, mu = 0.6 slower by ``friction_factor``."""
+    d = root / "B"
+    d.mkdir()
+    runs = []
+    for mu in (0.01, 0.6):
+        for s in (1e5, 3.2e5, 1e6):
+            k = (s / 1e6) ** (n - 1) / (friction_factor if mu == 0.6 else 1.0)
+            name = f"B_stress={s:g}_friction={mu}"
+            tstar, phi = relaxation_series(k, x_end, n=1200 + int(s / 1e4))
+            write_run(d / f"{name}.h5", tstar, phi, stress=s, r_min=0.5)
+            runs.append((name, {"stress": s, "friction": mu, "radius": 0.5, "count": 400}))
+    return write_manifest(d, "B", runs)
+
+
+def make_set_c(root, m=-3.0):
+    d = root / "C"
+    d.mkdir()
+    runs = []
+    for mu in (0.01, 0.6):
+        for r in (0.1, 0.32, 1.0):
+            k = r ** (m + 3) / (3.0 if mu == 0.6 else 1.0)
+            name = f"C_radius={r:g}_friction={mu}"
+            tstar, phi = relaxation_series(k)
+            write_run(d / f"{name}.h5", tstar, phi, stress=1e6, r_min=r, z=1e-14)
+            runs.append((name, {"radius": r, "friction": mu, "stress": 1e6}))
+    return write_manifest(d, "C", runs)
+
+
+def make_set_d(root, drop=0.5):
+    """log10 rate(0.01) - log10 rate(1.0) = drop at every porosity."""
+    d = root / "D"
+    d.mkdir()
+    runs = [("D_sample", {"friction": 0.01, "role": "sample", "count": 400})]
+    with ResultsWriter(d / "D_sample.h5", "", ["settle"], COLUMNS) as w:  # no pressure solution
+        for k in range(5):
+            w.append({name: 0.0 for name in COLUMNS} | {"time": k, "porosity": 0.42 - k * 1e-3,
+                                                        "step": 10 * k})
+    for mu in (0.01, 0.1, 1.0):
+        k = 10 ** (-drop * math.log10(mu / 0.01) / 2)
+        tstar, phi = relaxation_series(k)
+        write_run(d / f"D_friction={mu}.h5", tstar, phi, stress=1e6)
+        runs.append((f"D_friction={mu}", {"friction": mu, "stress": 1e6}))
+    return write_manifest(d, "D", runs)
+
+
+def e_rate(phi, cv):
+    """Mean-radius rate* of size distribution cv: all cross at 32 %."""
+    return 0.5 * (phi - 0.2) ** 2 * np.exp(20.0 * cv * (phi - 0.32))
+
+
+def make_set_e(root, rng, reach=0.22):
+    d = root / "E"
+    d.mkdir()
+    runs = []
+    for cv in (0.0, 0.2, 0.4):
+        n = 300
+        radii = np.clip(rng.normal(1.0, cv, n), 1 - 2 * cv, 1 + 2 * cv) if cv else np.ones(n)
+        r_min, r_mean = radii.min(), radii.mean()
+        # integrate dt*_mean = de / rate over a fine porosity grid (e = strain at phi0)
+        fine = np.linspace(PHI0, reach, 20001)
+        e = strain_from_porosity(fine, PHI0)
+        dt = np.diff(e) / (0.5 * (e_rate(fine[1:], cv) + e_rate(fine[:-1], cv)))
+        t_mean = np.concatenate([[0.0], np.cumsum(dt)])
+        # written rate* uses r_min: rate* = rate*_mean (r_min / r_mean)^3
+        tstar = t_mean * (r_mean / r_min) ** 3
+        pick = np.linspace(0, fine.size - 1, 2500).astype(int)
+        omega = 1e6 * (fine[pick] - 0.15) * np.exp(15.0 * cv * (fine[pick] - 0.27))
+        snaps = [snapshot_data(rng, n, radii, p, scale=s, spread=w)
+                 for p, s, w in ((0.35, 1.0, 0.8), (0.30, 0.7, 0.5), (0.25, 0.5, 0.3))]
+        name = f"E_cv={cv:g}"
+        write_run(d / f"{name}.h5", tstar[pick], fine[pick], stress=5e6, r_min=r_min,
+                  omega=omega, snapshots=snaps)
+        runs.append((name, {"cv": cv, "stress": 5e6, "friction": 0.6}))
+    return write_manifest(d, "E", runs)
+
+
+REAL = {"radius": 31.5e-6, "temperature": 313.15, "material": "halite"}
+A_K = 2.0
+
+
+def make_set_a(root, x_end=2.5):
+    d = root / "A"
+    d.mkdir()
+    tstar, phi = relaxation_series(A_K, x_end)
+    write_run(d / "A.h5", tstar, phi, stress=1.08e6,
+              real=(z_from_material("halite", 313.15), 31.5e-6))
+    return write_manifest(d, "A", [("A", {"stress": 1.08e6, "friction": 0.6, "count": 2000})],
+                          real=REAL)
+
+
+@pytest.fixture(scope="module")
+def sets(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sets")
+    rng = np.random.default_rng(7)
+    return {"A": make_set_a(root), "B": make_set_b(root), "C": make_set_c(root),
+            "D": make_set_d(root), "E": make_set_e(root, rng)}
+
+
+def numbers(summary):
+    return {n["key"]: n for n in summary["numbers"]}
+
+
+# ------------------------------------------------------------------ summaries
+def test_set_b_recovers_the_stress_exponent_and_friction_ratio(sets):
+    s = summarize(sets["B"])
+    got = numbers(s)
+    for mu in ("0.01", "0.6"):
+        n = got[f"stress_exponent_mu={mu}"]
+        assert n["value"] == pytest.approx(1.0, abs=2e-3)
+        assert n["porosity"] == pytest.approx(0.305) and n["paper"] == 1.004
+        assert n["abs_diff"] == pytest.approx(n["value"] - 1.004)
+        assert n["rel_diff"] == pytest.approx((n["value"] - 1.004) / 1.004)
+    assert got["friction_ratio"]["value"] == pytest.approx(3.0, rel=2e-3)
+    assert s["settings"]["runs"] == 6 and s["settings"]["total_steps"] == 6000
+    assert s["settings"]["wall_seconds"] == pytest.approx(60.0)
+    on_disk = json.loads((sets["B"] / "summary.json").read_text())
+    assert on_disk["numbers"][0]["key"] == s["numbers"][0]["key"]
+
+
+def test_set_b_with_another_exponent(tmp_path):
+    d = make_set_b(tmp_path, n=1.3, friction_factor=2.0)
+    got = numbers(summarize(d, write=False))
+    assert got["stress_exponent_mu=0.01"]["value"] == pytest.approx(1.3, abs=3e-3)
+    assert got["stress_exponent_mu=0.6"]["stderr"] < 1e-2
+    assert got["friction_ratio"]["value"] == pytest.approx(2.0, rel=3e-3)
+
+
+def test_set_c_recovers_the_grain_size_exponent(sets):
+    got = numbers(summarize(sets["C"]))
+    for mu in ("0.01", "0.6"):
+        assert got[f"grain_size_exponent_mu={mu}"]["value"] == pytest.approx(-3.0, abs=3e-3)
+        assert got[f"grain_size_exponent_mu={mu}"]["paper"] == -3.0
+
+
+def test_set_d_log10_drop_and_the_sample_run_is_skipped(sets):
+    s = summarize(sets["D"])
+    got = numbers(s)
+    for p, paper in ((0.34, 0.510), (0.28, 0.472)):
+        n = got[f"log10_drop_{p:.2f}"]
+        assert n["value"] == pytest.approx(0.5, abs=3e-3)
+        assert n["paper"] == paper and n["porosity"] == pytest.approx(p)
+    assert not any("D_sample" in note for note in s["notes"])
+    rates = s["details"]["rate_star_vs_friction"]["rate_star"]
+    assert set(rates) == {"0.01", "0.1", "1"}
+
+
+def test_set_e_crossovers_and_stress_distributions(sets):
+    s = summarize(sets["E"])
+    got = numbers(s)
+    assert got["rate_crossover"]["value"] == pytest.approx(0.32, abs=2e-3)
+    assert got["rate_crossover_cv=0.2"]["value"] == pytest.approx(0.32, abs=2e-3)
+    assert got["omega_crossover"]["value"] == pytest.approx(0.27, abs=3e-3)
+    assert got["crossover_shift"]["value"] == pytest.approx(0.05, abs=4e-3)
+    # the synthetic particle stresses fall and narrow with porosity
+    for cv in ("0", "0.2", "0.4"):
+        assert got[f"pdf_mean_ratio_cv={cv}"]["value"] < 1
+        assert got[f"pdf_width_ratio_cv={cv}"]["value"] < 1
+        assert "20 %" in s["details"]["stress_pdf"][cv]["note"]  # no snapshot at 20 %
+
+
+def test_set_a_real_rates_and_the_simple_cubic_reference(sets):
+    got = numbers(summarize(sets["A"]))
+    for est in ("low", "mean", "high"):
+        z = z_from_material("halite", 313.15, est)
+        for p in (0.37, 0.35, 0.32, 0.30):
+            n = got[f"real_rate_{est}_{p:.2f}"]
+            expect = exact_rate_star(p, A_K) * z * 1.08e6 / 31.5e-6**3
+            assert n["value"] == pytest.approx(expect, rel=5e-3)
+            assert n["reference"] > 0 and n["paper"] is None
+    assert got["start_porosity"]["value"] == pytest.approx(PHI0, abs=1e-6)
+    assert got["final_porosity"]["value"] < 0.30
+
+
+def test_runs_short_of_the_target_porosity_give_nan_and_notes(tmp_path):
+    # set B only down to ~33 %: exponents at the lowest common porosity, said so
+    b = make_set_b(tmp_path, x_end=0.9)
+    manifest = json.loads((b / "manifest.json").read_text())
+    manifest["runs"][0]["status"] = "interrupted"
+    (b / "manifest.json").write_text(json.dumps(manifest))
+    s = summarize(b)
+    assert any("status interrupted: its results so far are used" in x for x in s["notes"])
+    got = numbers(s)
+    n = got["stress_exponent_mu=0.01"]
+    assert n["value"] == pytest.approx(1.0, abs=3e-3)
+    assert n["porosity"] > 0.305 and "not reached" in n["note"]
+    on_disk = json.loads((b / "summary.json").read_text())  # strict JSON
+    assert on_disk["set"] == "B"
+    # set A only down to ~35 %: NaN rates at 32 and 30 %, null in summary.json
+    a_root = tmp_path / "a"
+    a_root.mkdir()
+    a = make_set_a(a_root, x_end=0.8)
+    s = summarize(a)
+    got = numbers(s)
+    assert math.isnan(got["real_rate_mean_0.30"]["value"])
+    assert "not reached" in got["real_rate_mean_0.30"]["note"]
+    assert math.isfinite(got["real_rate_mean_0.37"]["value"])
+    assert "final porosity" in " ".join(s["notes"])
+    text = (a / "summary.json").read_text()
+    assert "NaN" not in text
+    assert json.loads(text)["numbers"] and any(
+        x["value"] is None for x in json.loads(text)["numbers"])
+    # a missing results file and a set of one friction
+    d_root = tmp_path / "d"
+    d_root.mkdir()
+    d = make_set_d(d_root)
+    (d / "D_friction=0.1.h5").unlink()
+    (d / "D_friction=1.0.h5").unlink()
+    s = summarize(d)
+    assert any("missing" in note for note in s["notes"])
+    assert all(math.isnan(x["value"]) for x in s["numbers"])
+    assert all("fewer than two frictions" in x["note"] for x in s["numbers"])
+    assert make_figures(d)  # the figure still comes, with a message
+
+
+def test_disjoint_porosity_ranges_are_not_computed(tmp_path):
+    d = tmp_path / "B"
+    d.mkdir()
+    runs = []
+    for k, (hi, lo) in enumerate(((0.40, 0.36), (0.34, 0.30))):
+        tstar = np.linspace(0, 1, 400)
+        phi = hi + (lo - hi) * tstar
+        write_run(d / f"r{k}.h5", tstar, phi, stress=1e5 * (k + 1), r_min=0.5)
+        runs.append((f"r{k}", {"stress": 1e5 * (k + 1), "friction": 0.01}))
+    write_manifest(d, "B", runs)
+    got = numbers(summarize(d))
+    n = got["stress_exponent_mu=0.01"]
+    assert math.isnan(n["value"]) and "share no porosity range" in n["note"]
+
+
+# ------------------------------------------------------------------ figures and report
+def test_figures_are_written_for_every_set(sets):
+    expected = {"A": ["fig2"], "B": ["fig3"], "C": ["fig4"], "D": ["fig5"],
+                "E": ["fig6", "fig7"]}
+    for key, d in sets.items():
+        paths = make_figures(d)
+        assert sorted(p.name for p in paths) == sorted(
+            f"{f}.{ext}" for f in expected[key] for ext in ("png", "pdf"))
+        for p in paths:
+            assert p.parent == d / "figures" and p.stat().st_size > 1000
+        png = [p for p in paths if p.suffix == ".png"][0]
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        pdf = [p for p in paths if p.suffix == ".pdf"][0]
+        assert pdf.read_bytes()[:5] == b"%PDF-"
+
+
+def test_report_holds_tables_and_embedded_figures(sets, tmp_path):
+    out = write_report([sets[k] for k in "ABCDE"], tmp_path / "report.html")
+    text = out.read_text()
+    assert text.startswith("<!DOCTYPE html>")
+    for key in "ABCDE":
+        assert f"Set {key}: synthetic test" in text
+    assert text.count("data:image/png;base64,") == 6  # figures 2-7
+    assert "stress exponent n of rate ~ stress^n" in text and "1.004" in text
+    assert "<th>paper</th>" in text and "difference (this &minus; paper)" in text
+    assert "quick: smaller and shorter" in text and "wall time" in text
+    assert "<img" in text and 'src="http' not in text  # self-contained
+    for word in ("tuned", "calibrated to", "fitted to the paper"):
+        assert word not in text
+    # the command line
+    result = CliRunner().invoke(report_command, [str(sets["B"]), "-o", str(tmp_path / "r2.html")])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "r2.html").exists()
+
+
+def test_report_notes_a_directory_without_manifest(tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    text = write_report([empty], tmp_path / "r.html").read_text()
+    assert "not included" in text and "manifest.json" in text
+
+
+def test_load_set_reads_geometry_from_snapshots(sets):
+    data = load_set(sets["E"])
+    run = [r for r in data.runs if r.params["cv"] == 0.4][0]
+    assert 0.2 - 1e-12 <= run.r_min < 0.9 and run.r_mean == pytest.approx(1.0, abs=0.1)
+    assert run.spheres == 300
+
+
+# ------------------------------------------------------------------ one real run
+def test_slice_circles_cut_radius_and_periodic_image():
+    idx, x, z, rc = slice_circles([[1, 0.2, 3], [2, 5, 3], [4, 9.9, 1]], [1.0, 1.0, 0.5],
+                                  y_mid=0.0, ly=10.0)
+    assert idx.tolist() == [0, 2]
+    np.testing.assert_allclose(rc, [math.sqrt(1 - 0.04), math.sqrt(0.25 - 0.01)])
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    text = lattice_config(nx=3, ny=3, nz=3, extra_phases="""
+[[phase]]
+name = "creep"
+kind = "hold"
+stress = 1e6
+pressure_solution = true
+until = { steps = 400 }
+[pressure_solution]
+z = 1e-11
+""", output="[output]\nsample_every = 20\nsnapshot_every = 200")
+    path = tmp_path_factory.mktemp("tiny") / "tiny.h5"
+    Simulation(loads_config(text)).run(path, progress=False)
+    return path
+
+
+def test_plot_run_on_a_real_tiny_simulation(tiny_run, tmp_path):
+    paths = plot_run(tiny_run, tmp_path / "plots")
+    names = sorted(p.name for p in paths)
+    assert "porosity.png" in names and "rate.pdf" in names
+    assert any(n.startswith("slice_") and n.endswith(".png") for n in names)
+    assert all(p.stat().st_size > 1000 for p in paths)
+    paths = plot_run(tiny_run, tmp_path / "plots2", snapshots=[0, -1])
+    assert sum(p.name.startswith("slice_") for p in paths) == 4
+    with pytest.raises(ValueError, match="does not exist"):
+        plot_run(tiny_run, tmp_path / "plots3", snapshots=[999])
+
+
+def test_plot_command(tiny_run, tmp_path):
+    runner = CliRunner()
+    result = runner.invoke(plot_command, [str(tiny_run), "-o", str(tmp_path / "p"),
+                                          "--snapshot", "1", "--snapshot", "-1"])
+    assert result.exit_code == 0, result.output
+    assert "slice_1.png" in result.output and (tmp_path / "p" / "porosity.pdf").exists()
+    result = runner.invoke(plot_command, [str(tiny_run), "-o", str(tmp_path / "q"),
+                                          "--snapshot", "500"])
+    assert result.exit_code != 0 and "does not exist" in result.output
