@@ -155,7 +155,8 @@ neighbor {skin} bin
 neigh_modify delay 0 every 1 check yes
 {pair_lines}
 fix integrate all nve/sphere
-fix planes all wall/gran granular hooke {k} 0.0 tangential linear_history {k} 0.0 {WALL_FRICTION!r} zplane {p.zbot!r} {p.ztop!r}
+fix planes all wall/gran granular hooke {k} 0.0 tangential linear_history {k} 0.0 &
+    {WALL_FRICTION!r} zplane {p.zbot!r} {p.ztop!r}
 timestep {dt}
 thermo_style custom step atoms ke
 thermo 0

@@ -302,7 +302,8 @@ def main(argv=None) -> int:
             rel = v["per_ps"] / timing[ref.n][t]["per_ps"]
             line.append(f"{v['per_ps'] * 1e9:>14.1f} {rel:>5.2f} {v['rebuilds']:>8}")
         if len(threads_list) > 1:
-            line.append(f"{timing[size][threads_list[0]]['per_ps'] / timing[size][threads_list[-1]]['per_ps']:>7.2f}")
+            t1, tn = threads_list[0], threads_list[-1]
+            line.append(f"{timing[size][t1]['per_ps'] / timing[size][tn]['per_ps']:>7.2f}")
         if memory:
             m = memory[size]
             line.append(f"{m['bytes_per_sphere']:>9.0f} {m['state_arrays_per_sphere']:>7.0f}")

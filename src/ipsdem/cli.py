@@ -181,10 +181,12 @@ def check(config: Path) -> None:
 
 
 from ipsdem.experiments.paper import paper_command  # noqa: E402
+from ipsdem.plotting.run_plot import plot_command  # noqa: E402
+from ipsdem.report import report_command  # noqa: E402
 from ipsdem.sweep import sweep_command  # noqa: E402
 
-main.add_command(sweep_command)
-main.add_command(paper_command)
+for _command in (sweep_command, paper_command, plot_command, report_command):
+    main.add_command(_command)
 
 if __name__ == "__main__":  # pragma: no cover
     main()

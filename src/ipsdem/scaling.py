@@ -29,9 +29,11 @@ factor ``max_change`` per update:
   (derived);
 * in servo phases, a mean relative stress error above ``stress_tolerance``
   over the last chunk cuts Z by the ratio of tolerance to error (at most
-  fivefold) and stops its rise: the sample is then running away from the
-  wall, not following quasi-statically.  (The mean, not the largest error:
-  a grain-scale collapse briefly unloads the wall whatever Z is.)
+  fivefold, never below 1 % of the other bounds) and stops its rise: the
+  sample is then running away from the wall, not following quasi-statically.
+  (The mean, not the largest error: a grain-scale collapse briefly unloads
+  the wall whatever Z is; and no cut while the plane runs at its speed
+  limit, catching up.)
 """
 
 from __future__ import annotations
@@ -128,11 +130,17 @@ class Scaling:
             self.state.par[P.PS_Z] = self.z
 
     def _servo_error(self) -> float:
-        """Mean relative stress error of the servo over the last chunk (0 without servo)."""
+        """Mean relative stress error of the servo over the last chunk.
+
+        0 without a servo, and 0 while the plane runs at its speed limit: it is
+        then catching up with the sample, and no value of Z would help.
+        """
         from ipsdem.engine import INFO_SERVO_COUNT, INFO_SERVO_SUM
 
-        info = self.state.info
-        if int(self.state.box[P.TOP_MODE]) != P.TOP_SERVO or info[INFO_SERVO_COUNT] == 0:
+        info, box = self.state.info, self.state.box
+        if int(box[P.TOP_MODE]) != P.TOP_SERVO or info[INFO_SERVO_COUNT] == 0:
+            return 0.0
+        if abs(box[P.VTOP]) >= box[P.VMAX]:
             return 0.0
         return float(info[INFO_SERVO_SUM] / info[INFO_SERVO_COUNT])
 
@@ -190,7 +198,9 @@ class Scaling:
         tolerance to error, at most fivefold, and does not rise (derived).
         """
         a = self.cfg.adaptive
+        target = self.adaptive_target()
         if servo_error > a.stress_tolerance:
             cut = z * max(0.2, a.stress_tolerance / servo_error)
-            return float(min(self.adaptive_target(), cut))
-        return float(min(self.adaptive_target(), z * a.max_change))
+            # never below 1 % of the other bounds: the stress bound only slows the run
+            return float(max(min(target, cut), 1e-2 * target))
+        return float(min(target, z * a.max_change))

@@ -126,6 +126,12 @@ def _footnote(fig: Figure, lines) -> None:
     fig.text(0.01, 0.01, "\n".join(lines), fontsize=7, color="0.35", va="bottom", ha="left")
 
 
+def _missing(data: SetData) -> str:
+    """A note naming the runs (other than sample making) that have no rate curve."""
+    names = [r.name for r in data.runs if not r.usable and r.params.get("role") != "sample"]
+    return ("left out (no rate curve, see the summary notes): " + ", ".join(names)) if names else ""
+
+
 def _quick_tag(data: SetData) -> str:
     return " (quick)" if data.quick else ""
 
@@ -180,7 +186,7 @@ def fig2(data: SetData, summary: dict) -> Figure:
     ax.set_ylabel("axial strain rate [1/s] (real units)")
     ax.set_title(f"Set A{_quick_tag(data)}: wet halite, "
                  f"r_min = {1e6 * real['radius']:.1f} um, T = {real['temperature'] - 273.15:.0f} C")
-    _footnote(fig, ["experiments of the paper not included"] +
+    _footnote(fig, ["experiments of the paper not included", _missing(data)] +
               [f"{r.name}: rates from {100 * r.curve.porosity.max():.1f} to "
                f"{100 * r.curve.porosity.min():.1f} %" for r in runs])
     return fig
@@ -199,6 +205,7 @@ def _exponent_figure(data: SetData, key: str, xlabel: str, xscale: float, theory
         _message(ax, "no rates to show: " + (note or "no run with a rate curve"))
         ax.set_xlabel(xlabel)
         ax.set_ylabel("normalised strain rate [-]")
+        _footnote(fig, [_missing(data)])
         return fig
     # reference: the largest x at the highest friction (the paper: sigma = 1 MPa or r = 1, mu 0.6)
     ref_group = by_mu[max(by_mu)]
@@ -232,7 +239,7 @@ def _exponent_figure(data: SetData, key: str, xlabel: str, xscale: float, theory
                   f"mu = {_fmt(ref_run.param('friction'))} [-]")
     ax.set_title(f"Set {data.set}{_quick_tag(data)}: rate at {100 * p:.1f} % porosity")
     ax.legend(fontsize=8)
-    _footnote(fig, [note, "rates at one fixed Z: rate* sigma / r_min^3"])
+    _footnote(fig, [note, "rates at one fixed Z: rate* sigma / r_min^3", _missing(data)])
     return fig
 
 
@@ -294,7 +301,7 @@ def fig5(data: SetData, summary: dict) -> Figure:
     ax2.set_xlabel("interparticle friction coefficient mu [-]")
     ax2.set_ylabel("strain rate* [-] (dimensionless)")
     ax2.set_title("(b) rate against friction")
-    _footnote(fig, notes)
+    _footnote(fig, notes + [_missing(data)])
     return fig
 
 
@@ -356,7 +363,8 @@ def fig6(data: SetData, summary: dict) -> Figure:
     ax2.set_ylabel("omega = <Fn,z / A^2> [Pa/m^2] (model units)")
     ax2.set_title("(b) contact parameter omega")
     lows = [f"cv {_fmt(c)} to {100 * by_cv[c][0].curve.porosity.min():.1f} %" for c in cvs]
-    _footnote(fig, ["lowest porosity reached: " + ", ".join(lows)] if lows else [])
+    _footnote(fig, (["lowest porosity reached: " + ", ".join(lows)] if lows else [])
+              + [_missing(data)])
     return fig
 
 
@@ -396,7 +404,7 @@ def fig7(data: SetData, summary: dict) -> Figure:
     for ax in axes[len(cvs):] if cvs else axes[1:]:
         ax.set_visible(False)
     fig.suptitle(f"Set E{_quick_tag(data)}: distribution of the average particle stress")
-    _footnote(fig, notes)
+    _footnote(fig, notes + [_missing(data)])
     return fig
 
 
