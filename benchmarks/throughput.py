@@ -61,7 +61,8 @@ def ipsdem_round(p, threads: int, steps: int, warm: int, ps: bool = True) -> dic
     contacts = state_contacts(st)
     st.advance(warm)
     st.rebuild()  # like LAMMPS's setup of a run: the timed run starts from a fresh list
-    kern = getattr(engine.kernel(st.n), "py_func", engine.kernel(st.n)).__name__
+    loop = engine.kernel(st.n)[0]
+    kern = getattr(loop, "py_func", loop).__name__
     rebuilds = st.rebuilds
     t0 = time.perf_counter()
     st.advance(steps)

@@ -429,8 +429,9 @@ def test_bitwise_reproducible_across_thread_counts(cylinder, monkeypatch):
     a, b = results
     assert a.rebuilds > 1  # the neighbour list was rebuilt along the way
     assert a.step == b.step and a.rebuilds == b.rebuilds
+    # everything but pC and pl, the per-step scratch of the two-pass (parallel) loop
     for name in ("x", "v", "w", "f", "t", "disp", "pi", "pj", "row_ptr", "col_ptr", "col_idx",
-                 "hs", "hd", "pF", "pC", "pfn", "parea", "ws", "wd", "wfn", "box"):
+                 "hs", "hd", "pF", "pfn", "parea", "ws", "wd", "wfn", "guard", "ids", "box"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
 

@@ -134,8 +134,12 @@ def _wall_geometry(slot, x0, x1, x2, zbot, ztop, vtop, rcyl):
 
 def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
             pi, pj, row_ptr, col_ptr, col_idx, hs, hd, pF, pC, pl, pfn, parea,
-            ws, wd, wfn, par, box, guard, info, evaluate):
+            ws, wd, wfn, par, box, guard, info, evaluate, scatter):
     """Advance up to ``nsteps`` steps; return the number of steps taken.
+
+    ``scatter`` (serial loop only) adds each pair's force to both particles
+    as the pair is computed, instead of summing per particle in a second
+    pass; both add in pair order, so the results are bitwise the same.
 
     With ``evaluate`` true, only compute the forces, torques and wall
     stresses of the current state, leaving it unchanged (tangential springs
@@ -147,8 +151,9 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
     the last rebuild; ``r``, ``m``, ``inv_m``, ``inv_i`` (N,).  Pair arrays
     as built by :func:`ipsdem.neighbors.build_pairs`, with history ``hs``
     (P, 3) tangential displacement and ``hd`` (P,) dissolved overlap, and
-    outputs ``pF``, ``pC`` (P, 3: force on i, n x Ft), branch lengths ``pl``
-    (P, 2), ``pfn``, ``parea`` (P,).  Wall-contact history ``ws`` (N, 3
+    outputs ``pF`` (P, 3: force on i), ``pfn``, ``parea`` (P,), and for the
+    two-pass (parallel) loop ``pC`` (P, 3: n x Ft) and the branch lengths ``pl``
+    (P, 2).  Wall-contact history ``ws`` (N, 3
     walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par`` and ``box``
     as in :mod:`ipsdem.params`; ``guard`` (N,) the largest elastic overlap of
     each sphere over its radius; ``info`` (NINFO,) reports.
@@ -191,13 +196,24 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
                     dd = v[i, d] * dt
                     x[i, d] += dd
                     disp[i, d] += dd
+                    if scatter:  # the pair pass adds into f and t
+                        f[i, d] = 0.0
+                        t[i, d] = 0.0
+                if scatter:
+                    guard[i] = 0.0
                 if periodic:
                     x[i, 0] = wrap(x[i, 0], lx)
                     x[i, 1] = wrap(x[i, 1], ly)
             box[ZTOP] += box[VTOP] * dt
         ztop = box[ZTOP]
         vtop = box[VTOP]
-        # pair pass: each pair writes only its own entries
+        if scatter and evaluate:
+            for i in range(n):
+                for d in range(3):
+                    f[i, d] = 0.0
+                    t[i, d] = 0.0
+                guard[i] = 0.0
+        # pair pass: each pair writes only its own entries (and, serially, its particles')
         for k in prange(npair):
             i = pi[k]
             j = pj[k]
@@ -218,41 +234,68 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
             pF[k, 0] = F0
             pF[k, 1] = F1
             pF[k, 2] = F2
-            pC[k, 0] = C0
-            pC[k, 1] = C1
-            pC[k, 2] = C2
-            pl[k, 0] = li
-            pl[k, 1] = lj
+            if not scatter:  # read back by the particle pass
+                pC[k, 0] = C0
+                pC[k, 1] = C1
+                pC[k, 2] = C2
+                pl[k, 0] = li
+                pl[k, 1] = lj
             pfn[k] = fn
             parea[k] = area
-        # particle pass: sums over the particle's pairs in a fixed order, walls, gravity
+            if scatter:  # serial loop only: add to both particles at once, in pair order
+                f[i, 0] += F0
+                f[i, 1] += F1
+                f[i, 2] += F2
+                f[j, 0] -= F0
+                f[j, 1] -= F1
+                f[j, 2] -= F2
+                t[i, 0] += li * C0
+                t[i, 1] += li * C1
+                t[i, 2] += li * C2
+                t[j, 0] += lj * C0
+                t[j, 1] += lj * C1
+                t[j, 2] += lj * C2
+                guard[i] = max(guard[i], fn)
+                guard[j] = max(guard[j], fn)
+        # particle pass: sums over the particle's pairs in pair order, walls, gravity
         for i in prange(n):
-            f0 = 0.0
-            f1 = 0.0
-            f2 = 0.0
-            c0 = 0.0
-            c1 = 0.0
-            c2 = 0.0
-            fmax = 0.0
-            for k in range(row_ptr[i], row_ptr[i + 1]):
-                fmax = max(fmax, pfn[k])
-                f0 += pF[k, 0]
-                f1 += pF[k, 1]
-                f2 += pF[k, 2]
-                arm = pl[k, 0]
-                c0 += arm * pC[k, 0]
-                c1 += arm * pC[k, 1]
-                c2 += arm * pC[k, 2]
-            for q in range(col_ptr[i], col_ptr[i + 1]):
-                k = col_idx[q]
-                fmax = max(fmax, pfn[k])
-                f0 -= pF[k, 0]
-                f1 -= pF[k, 1]
-                f2 -= pF[k, 2]
-                arm = pl[k, 1]
-                c0 += arm * pC[k, 0]
-                c1 += arm * pC[k, 1]
-                c2 += arm * pC[k, 2]
+            if scatter:
+                f0 = f[i, 0]
+                f1 = f[i, 1]
+                f2 = f[i, 2]
+                c0 = t[i, 0]
+                c1 = t[i, 1]
+                c2 = t[i, 2]
+                fmax = guard[i]
+            else:
+                f0 = 0.0
+                f1 = 0.0
+                f2 = 0.0
+                c0 = 0.0
+                c1 = 0.0
+                c2 = 0.0
+                fmax = 0.0
+                # pairs where i is second come first in pair order (their first member is
+                # smaller), then its own row: the order in which the serial loop adds them
+                for q in range(col_ptr[i], col_ptr[i + 1]):
+                    k = col_idx[q]
+                    fmax = max(fmax, pfn[k])
+                    f0 -= pF[k, 0]
+                    f1 -= pF[k, 1]
+                    f2 -= pF[k, 2]
+                    arm = pl[k, 1]
+                    c0 += arm * pC[k, 0]
+                    c1 += arm * pC[k, 1]
+                    c2 += arm * pC[k, 2]
+                for k in range(row_ptr[i], row_ptr[i + 1]):
+                    fmax = max(fmax, pfn[k])
+                    f0 += pF[k, 0]
+                    f1 += pF[k, 1]
+                    f2 += pF[k, 2]
+                    arm = pl[k, 0]
+                    c0 += arm * pC[k, 0]
+                    c1 += arm * pC[k, 1]
+                    c2 += arm * pC[k, 2]
             t0 = -c0
             t1 = -c1
             t2 = -c2
@@ -348,7 +391,7 @@ PARALLEL_MIN_PARTICLES = 2000
 
 
 def kernel(n_particles: int):
-    """The compiled loop to use for a system of this size."""
+    """The compiled loop to use for a system of this size, and whether it scatters."""
     if n_particles >= PARALLEL_MIN_PARTICLES and numba.get_num_threads() > 1:
-        return advance_parallel
-    return advance_serial
+        return advance_parallel, False
+    return advance_serial, True

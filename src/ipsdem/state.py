@@ -208,12 +208,14 @@ class State:
         self._kernel(0, True)
 
     def _kernel(self, nsteps: int, evaluate: bool = False) -> int:
-        return engine.kernel(self.n)(
+        loop, scatter = engine.kernel(self.n)
+        return loop(
             nsteps, self.x, self.v, self.w, self.f, self.t, self.disp,
             self.r, self.m, self.inv_m, self.inv_i,
             self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_idx,
             self.hs, self.hd, self.pF, self.pC, self.pl, self.pfn, self.parea,
             self.ws, self.wd, self.wfn, self.par, self.box, self.guard, self.info, evaluate,
+            scatter,
         )
 
     def advance(self, nsteps: int) -> None:
