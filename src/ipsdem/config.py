@@ -408,6 +408,19 @@ def loads_config(text: str, base_dir: Path | None = None) -> Config:
     return parse_config(data, base_dir=base_dir)
 
 
+def periodic_size(cfg: Config) -> tuple[float, float]:
+    """The periodic box lengths ``(Lx, Ly)``: ``domain.size``, or a lattice's extent
+    ``(nx p, ny p)`` with pitch ``p = 2 r + gap``."""
+    dom = cfg.domain
+    if dom.size is not None:
+        return float(dom.size[0]), float(dom.size[1])
+    if isinstance(cfg.sample, LatticeSample):
+        pitch = 2 * cfg.sample.radius + cfg.sample.gap
+        return cfg.sample.nx * pitch, cfg.sample.ny * pitch
+    raise ConfigError("invalid configuration:\n  domain.size: required for a periodic "
+                      "domain unless the sample is a lattice")
+
+
 def check_geometry(cfg: Config, r_max: float, skin: float) -> None:
     """Checks that need the sample: the periodic box must hold two cut-offs."""
     if isinstance(cfg.domain, PeriodicDomain) and cfg.domain.size is not None:

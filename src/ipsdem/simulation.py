@@ -27,9 +27,9 @@ from ipsdem.config import (
     Config,
     ConfigError,
     CylinderDomain,
-    LatticeSample,
     Phase,
     check_geometry,
+    periodic_size,
 )
 from ipsdem.engine import INFO_SERVO_COUNT, INFO_SERVO_ERR, INFO_SERVO_SUM
 from ipsdem.io.checkpoint import Checkpoint, checkpoint_path, write_checkpoint
@@ -116,17 +116,6 @@ def build_box(cfg: Config, x: np.ndarray, r: np.ndarray, top: float | None = Non
     box[P.ZBOT], box[P.ZTOP] = bottom, top
     box[P.AREA] = top_area(box)
     return box
-
-
-def periodic_size(cfg: Config) -> tuple[float, float]:
-    dom = cfg.domain
-    if dom.size is not None:
-        return dom.size
-    if isinstance(cfg.sample, LatticeSample):
-        pitch = 2 * cfg.sample.radius + cfg.sample.gap
-        return cfg.sample.nx * pitch, cfg.sample.ny * pitch
-    raise ConfigError("invalid configuration:\n  domain.size: required for a periodic "
-                      "domain unless the sample is a lattice")
 
 
 @dataclass

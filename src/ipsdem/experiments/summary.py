@@ -777,7 +777,7 @@ def _summary_e(data: SetData):
         details["stress_pdf"][f"{cv:g}"] = {"stats": stats, "note": note}
         have = [(t, pdf) for t, pdf in pdfs.items() if pdf is not None]
         if len(have) >= 2:
-            (t0, p0), (t1, p1) = have[0], have[-1]
+            (_, p0), (t1, p1) = have[0], have[-1]
             m = float(p1.values.mean() / p0.values.mean())
             w = float((p1.values.std() / p1.values.mean()) / (p0.values.std() / p0.values.mean()))
             porosity = t1

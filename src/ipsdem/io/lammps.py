@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ipsdem import __version__
-from ipsdem.config import CylinderDomain, LatticeSample, PeriodicDomain, loads_config
+from ipsdem.config import ConfigError, CylinderDomain, PeriodicDomain, loads_config, periodic_size
 from ipsdem.io.results import read_results
 
 
@@ -101,11 +101,10 @@ def run_box(config_text: str, position: np.ndarray, radius: np.ndarray) -> np.nd
     if isinstance(dom, CylinderDomain):
         bounds[:2] = [[-dom.radius, dom.radius]] * 2
     elif isinstance(dom, PeriodicDomain):
-        if dom.size is not None:
-            bounds[:2, 0], bounds[:2, 1] = 0.0, dom.size
-        elif isinstance(cfg.sample, LatticeSample):
-            pitch = 2.0 * cfg.sample.radius + cfg.sample.gap
-            bounds[:2, 0], bounds[:2, 1] = 0.0, (cfg.sample.nx * pitch, cfg.sample.ny * pitch)
+        try:
+            bounds[:2, 0], bounds[:2, 1] = 0.0, periodic_size(cfg)
+        except ConfigError:
+            pass  # a box the config does not state: the spheres' extent
     return bounds
 
 

@@ -35,7 +35,7 @@ import numpy as np
 from pyevtk.hl import pointsToVTK, unstructuredGridToVTK
 from pyevtk.vtk import VtkFile, VtkGroup, VtkLine, VtkUnstructuredGrid
 
-from ipsdem.config import ConfigError, LatticeSample, PeriodicDomain, loads_config
+from ipsdem.config import ConfigError, PeriodicDomain, loads_config, periodic_size
 from ipsdem.io.results import read_results
 from ipsdem.particle_stats import average_particle_stress, dissolved_volume
 
@@ -53,17 +53,11 @@ def lateral_period(config_text: str) -> tuple[float, float] | None:
     """
     try:
         cfg = loads_config(config_text)
+        if not isinstance(cfg.domain, PeriodicDomain):
+            return None
+        return periodic_size(cfg)
     except (ConfigError, ValueError):
         return None
-    dom = cfg.domain
-    if not isinstance(dom, PeriodicDomain):
-        return None
-    if dom.size is not None:
-        return float(dom.size[0]), float(dom.size[1])
-    if isinstance(cfg.sample, LatticeSample):
-        pitch = 2.0 * cfg.sample.radius + cfg.sample.gap
-        return cfg.sample.nx * pitch, cfg.sample.ny * pitch
-    return None
 
 
 def contact_end_points(snapshot: dict, period: tuple[float, float] | None = None) -> np.ndarray:
