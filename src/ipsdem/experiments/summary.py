@@ -469,6 +469,10 @@ def _exponent_numbers(data: SetData, xkey: str, xname: str, paper_value, paper_s
     p_all, note_all = pick_porosity(target, runs, "the runs")
     for mu, group in by_mu.items():
         p, note = p_all, note_all
+        if not math.isfinite(p_all):  # the frictions do not overlap: each at its own porosity
+            p, note = pick_porosity(target, group, f"the runs at friction {_fmt(mu)}")
+            note = "; ".join(s for s in ("the frictions share no porosity range, so this "
+                                         "friction's runs are compared at their own", note) if s)
         xs = np.array([float(r.param(xkey)) for r in group])
         ys = np.array([r.rate_per_z(p) for r in group]) if math.isfinite(p) else np.full(
             len(group), np.nan)
