@@ -44,9 +44,17 @@ def _fmt(v: float) -> str:
     return f"{v:g}"
 
 
-def _making(stress: float, cycles: int | None, settle_steps: int) -> list[dict]:
-    """Sample making: settle under gravity with damping, cycle 1x-10x, load (paper 3.4)."""
-    phases = [{"name": "settle", "kind": "settle", "until": {"steps": settle_steps}}]
+def _making(stress: float, cycles: int | None, settle_steps: int,
+            r_mean: float = 1.0) -> list[dict]:
+    """Sample making: settle under gravity with damping, cycle 1x-10x, load (paper 3.4).
+
+    Gravity is ``9.81 / r_mean^2`` (r in m): the grains then settle in the same
+    number of steps whatever their size (the fall time goes as ``sqrt(r / g)``
+    and the time step as ``r^1.5``; derived); its stress stays far below the
+    test stress.
+    """
+    phases = [{"name": "settle", "kind": "settle", "gravity": 9.81 / r_mean**2,
+               "until": {"steps": settle_steps}}]
     if cycles:
         phases.append({"name": "cycle", "kind": "cycle", "stress": stress, "damping": 0.1,
                        "tolerance": 0.001, "max_cycles": cycles,
@@ -110,7 +118,7 @@ def set_b(quick: bool) -> SetPlan:
         for s in stresses:
             cfg = _base(count, {"distribution": "constant", "value": 0.5},
                         _periodic(count, 1.0, 4500), mu, 0.0, 1e-13, 1)
-            cfg["phase"] = _making(s, 3 if quick else 5, 300000) + [_creep(s, until)]
+            cfg["phase"] = _making(s, 3 if quick else 5, 300000, 0.5) + [_creep(s, until)]
             plan.runs.append(RunSpec(f"B_stress={_fmt(s)}_friction={mu}", cfg,
                                      {"stress": s, "friction": mu, "radius": 0.5,
                                       "count": count}))
@@ -127,7 +135,7 @@ def set_c(quick: bool) -> SetPlan:
         for r in radii:
             cfg = _base(count, {"distribution": "constant", "value": r},
                         _periodic(count, 2 * r, 4500), mu, 0.0, 1e-14, 1)
-            cfg["phase"] = _making(1e6, 3 if quick else 5, 300000) + [_creep(1e6, until)]
+            cfg["phase"] = _making(1e6, 3 if quick else 5, 300000, r) + [_creep(1e6, until)]
             plan.runs.append(RunSpec(f"C_radius={_fmt(r)}_friction={mu}", cfg,
                                      {"radius": r, "friction": mu, "stress": 1e6,
                                       "count": count}))

@@ -1,0 +1,107 @@
+"""The paper's sets A-E as presets: valid configs, and each set run end to end in small."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import ipsdem
+from ipsdem.cli import main
+from ipsdem.config import load_config
+from ipsdem.experiments import SETS, plan
+from ipsdem.experiments.paper import run_set
+
+# spheres per run for the end-to-end runs: as few as each geometry allows
+TINY = {"A": 300, "B": 60, "C": 60, "D": 60, "E": 200}
+
+
+@pytest.mark.parametrize("quick", [False, True], ids=["full", "quick"])
+@pytest.mark.parametrize("key", sorted(SETS))
+def test_configs_only_writes_valid_configs(tmp_path, key, quick):
+    args = ["paper", key, "--configs-only", "-o", str(tmp_path)] + (["--quick"] if quick else [])
+    result = CliRunner().invoke(main, args)
+    assert result.exit_code == 0, result.output
+    assert ("quick" in result.output) == quick
+    paths = sorted((tmp_path / "configs").glob("*.toml"))
+    assert len(paths) == len(plan(key, quick).runs) >= 1
+    for path in paths:
+        cfg = load_config(path)  # each one runs as it is with `ipsdem run`
+        assert cfg.phase[-1].pressure_solution or cfg.phase[-1].kind == "load"
+
+
+def test_presets_follow_the_paper():
+    """Particle numbers, stresses, radii and frictions of physics.md section 5."""
+    b = plan("B")
+    assert {r.params["stress"] for r in b.runs} == {1e5, 1.8e5, 3.2e5, 5.6e5, 1e6}
+    assert {r.params["friction"] for r in b.runs} == {0.01, 0.6}
+    assert all(r.config["sample"]["count"] == 4500 for r in b.runs)
+    c = plan("C")
+    assert {r.params["radius"] for r in c.runs} == {0.1, 0.18, 0.32, 0.56, 1.0}
+    assert all(r.config["pressure_solution"]["z"] == 1e-14 for r in c.runs)
+    d = plan("D")
+    creeps = [r for r in d.runs if r.depends_on]
+    assert {r.params["friction"] for r in creeps} == {0.01, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0}
+    assert all(r.config["sample"]["source"] == "checkpoint" for r in creeps)
+    e = plan("E")
+    assert {r.params["cv"] for r in e.runs} == {0.0, 0.1, 0.2, 0.3, 0.4}
+    assert all(r.config["sample"]["count"] == 10000 for r in e.runs)
+    a = plan("A").runs[0].config
+    assert a["sample"]["count"] == 20000 and a["domain"]["radius"] == 34.127
+    assert a["material"]["friction"] == 0.6 and a["walls"]["friction"] == 0.1
+
+
+def shrink(p, count):
+    """The quick plan with fewer spheres and a short creep."""
+    for run in p.runs:
+        cfg = run.config
+        if cfg["sample"]["source"] == "random":
+            full = cfg["sample"]["count"]
+            cfg["sample"]["count"] = count
+            dom = cfg["domain"]
+            if dom["lateral"] == "periodic":
+                dom["size"] = [s * (count / full) ** (1 / 3) for s in dom["size"]]
+            else:  # a narrow cylinder: insert less densely
+                dom["radius"] *= (count / full) ** 0.5
+                cfg["sample"]["solid_fraction"] = 0.15
+        for ph in cfg["phase"]:
+            if ph["kind"] == "cycle":
+                ph["max_cycles"] = 1
+            if ph.get("pressure_solution"):
+                ph["until"] = {"strain": 0.03, "steps": 300000}
+    return p
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("key", sorted(SETS))
+def test_each_set_runs_end_to_end_in_small(tmp_path, key):
+    p = shrink(plan(key, quick=True), TINY[key])
+    manifest = run_set(p, tmp_path, workers=2, progress=False)
+    assert all(r["status"] == "complete" for r in manifest["runs"]), manifest["runs"]
+    from ipsdem.experiments.paper import _analyse
+
+    _analyse(tmp_path)
+    assert json.loads((tmp_path / "manifest.json").read_text())["set"] == key
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["set"] == key and summary["numbers"]
+    for n in summary["numbers"]:  # a number, or a note that says why not
+        assert n["value"] is not None or n["note"]
+    assert list((tmp_path / "figures").glob("*.png"))
+    slowing = []
+    for r in manifest["runs"]:
+        if r["params"].get("role") == "sample":
+            continue
+        res = ipsdem.read_results(tmp_path / r["results"])
+        creep = res["z_model"] > 0
+        strain, tstar = res["axial_strain"][creep], res["time_star"][creep]
+        third = len(strain) // 3
+        # mean rate* over the first and the last third of the creep (tiny samples are
+        # noisy at the scale of a sample interval): compaction, slowing as it goes
+        first = (strain[third] - strain[0]) / (tstar[third] - tstar[0])
+        last = (strain[-1] - strain[-third]) / (tstar[-1] - tstar[-third])
+        assert first > 0 and last > 0, (first, last)
+        slowing.append(np.log(last / first))
+        assert res["porosity"][creep][-1] < res["porosity"][creep][0]
+    # compaction slows as porosity falls, across the set (a single tiny run can be
+    # dominated by one rearrangement)
+    assert np.mean(slowing) < 0, slowing
