@@ -16,16 +16,8 @@ from pathlib import Path
 import click
 import tomli_w
 
-from ipsdem.config import ConfigError, parse_config
+from ipsdem.config import ConfigError, drop_none, parse_config
 from ipsdem.experiments.presets import SETS, SetPlan, plan
-
-
-def _drop_none(obj):
-    if isinstance(obj, dict):
-        return {k: _drop_none(v) for k, v in obj.items() if v is not None}
-    if isinstance(obj, list):
-        return [_drop_none(v) for v in obj]
-    return obj
 
 
 def write_configs(p: SetPlan, out_dir: Path) -> list[Path]:
@@ -41,7 +33,7 @@ def write_configs(p: SetPlan, out_dir: Path) -> list[Path]:
         path = cdir / f"{run.name}.toml"
         header = (f"# ipsdem paper {p.key}{' --quick' if p.quick else ''}: {p.title}\n"
                   f"# run: {run.name}; parameters: {json.dumps(run.params)}\n")
-        path.write_text(header + tomli_w.dumps(_drop_none(cfg)))
+        path.write_text(header + tomli_w.dumps(drop_none(cfg)))
         paths.append(path)
     return paths
 
