@@ -32,9 +32,11 @@ from ipsdem.analysis.fits import FRICTION_POROSITIES, power_law_fit
 from ipsdem.analysis.statistics import PDF_POROSITIES
 from ipsdem.experiments.summary import (
     PAPER,
+    RATE_STEP,
     SET_A_REAL,
     SetData,
     analytical_rates,
+    common_range,
     load_set,
     omega_curve,
     pick_porosity,
@@ -279,8 +281,15 @@ def fig5(data: SetData, summary: dict) -> Figure:
         scale = run.r_min**3 / (1e-13 * run.stress)  # model seconds per unit t* at Z = 1e-13
         top = ax1.secondary_xaxis("top", functions=(lambda t: t * scale, lambda s: s / scale))
         top.set_xlabel("model time at Z = 1e-13 [s]")
-    # (b) rate* against friction at fixed porosities
+    # (b) rate* against friction at fixed porosities: the paper's, or if no run got
+    # there, three porosities inside the range all runs share
     phis = np.asarray(FRICTION_POROSITIES)
+    runs = [g[0] for g in by_mu.values()]
+    if runs and not any(np.isfinite(r.rate_star(p)) for r in runs for p in phis):
+        lo, hi = common_range(runs)
+        if math.isfinite(lo) and hi - lo > 2 * RATE_STEP:
+            phis = np.round(np.linspace(hi - RATE_STEP, lo + RATE_STEP, 3), 4)
+            notes.append("the paper's 28-34 % not reached: rates at porosities all runs reached")
     pcols = colormaps["plasma"]
     missing = []
     for k, p in enumerate(phis):
@@ -290,7 +299,7 @@ def fig5(data: SetData, summary: dict) -> Figure:
             missing.append(p)
             continue
         ax2.plot(np.array(mus)[ok], y[ok], "o-", color=pcols(k / max(len(phis) - 1, 1)),
-                 label=f"{100 * p:.0f} %" + ("" if ok.all() else " (not all runs)"))
+                 label=f"{100 * p:.1f} %" + ("" if ok.all() else " (not all runs)"))
     if missing:
         notes.append("not reached: " + ", ".join(f"{100 * p:.0f} %" for p in missing))
     if len(missing) < len(phis):
