@@ -7,14 +7,17 @@ more than half the skin) or when the state blows up.  One step, in order:
 1. half kick and drift (velocity Verlet, translation and rotation), periodic
    wrap; the top plane moves by its velocity;
 2. pair pass: contact forces and history of every listed pair
-   (:func:`ipsdem.forces.pair_contact`);
-3. particle pass: sums over pairs, wall contacts, gravity, damping
-   (:func:`ipsdem.forces.particle_forces`), then the second half kick;
+   (:func:`ipsdem.forces.pair_force`);
+3. particle pass: each particle's sum over its pairs, its wall contacts
+   (:func:`ipsdem.forces.wall_force`), gravity, damping, then the second half
+   kick;
 4. serial pass: wall stresses, the servo's new velocity, the largest
    displacement since the last rebuild, blow-up checks.
 
-Passes 2 and 3 run in parallel; each writes only its own pair or particle, in
-a fixed order, so the result is bitwise the same for any number of threads.
+The parallel loop runs passes 2 and 3 with ``prange``; each writes only its own
+pair or particle, and a particle's pairs are summed in pair order.  The serial
+loop instead adds each pair's force to both particles as pass 2 goes, which is
+the same order; so the result is bitwise the same for any number of threads.
 """
 
 import math
