@@ -44,7 +44,7 @@ import numpy as np
 
 from ipsdem import params as P
 from ipsdem.config import Config, Phase
-from ipsdem.kinetics import length_exponent
+from ipsdem.kinetics import length_exponent, rate_star, time_star
 
 LAW_CODES = {"off": P.PS_OFF, "diffusion": P.PS_DIFFUSION, "interface": P.PS_INTERFACE}
 
@@ -120,7 +120,7 @@ class Scaling:
         if not self.active:
             return
         step_time = nsteps * self.dt
-        dts = step_time * self.z * self.sigma_ref / self.r_min**self.exponent
+        dts = time_star(step_time, self.z, self.sigma_ref, self.r_min, self.exponent)
         self.time_star += dts
         self.phase_time_star += dts
         if self.real is not None:
@@ -151,11 +151,10 @@ class Scaling:
 
     def columns(self, rate: float) -> dict:
         on = self.active and self.z is not None and self.sigma_ref > 0
-        rate_star = (rate * self.r_min**self.exponent / (self.z * self.sigma_ref)
-                     if on else float("nan"))
         out = {
             "time_star": self.time_star,
-            "axial_strain_rate_star": rate_star,
+            "axial_strain_rate_star": (rate_star(rate, self.z, self.sigma_ref, self.r_min,
+                                                 self.exponent) if on else float("nan")),
             "z_model": self.z if on else 0.0,
         }
         if self.real is not None:
