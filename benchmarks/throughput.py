@@ -61,7 +61,7 @@ def ipsdem_round(p, threads: int, steps: int, warm: int, ps: bool = True) -> dic
     contacts = state_contacts(st)
     st.advance(warm)
     st.rebuild()  # like LAMMPS's setup of a run: the timed run starts from a fresh list
-    loop = engine.kernel(st.n)[0]
+    loop = engine.kernel(st.n)
     kern = getattr(loop, "py_func", loop).__name__
     rebuilds = st.rebuilds
     t0 = time.perf_counter()

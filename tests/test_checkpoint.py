@@ -100,7 +100,8 @@ def test_sigkill_mid_phase_then_resume_is_bitwise_identical(reference, tmp_path)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert pr["phase_steps"] < 120000
-    result = CliRunner().invoke(main, ["resume", str(out), "-q"])
+    # on another thread count than the first run's (all cores): the same results
+    result = CliRunner().invoke(main, ["resume", str(out), "-q", "--threads", "1"])
     assert result.exit_code == 0, result.output
     assert_same_results(reference / "ref.h5", out)
 

@@ -419,8 +419,8 @@ def test_bitwise_reproducible_across_thread_counts(cylinder, monkeypatch):
     try:
         for nthreads in (1, 2):
             numba.set_num_threads(nthreads)
-            if hasattr(engine, "kernels") and nthreads > 1:
-                assert engine.kernels(80)[0] is engine.advance_parallel
+            if nthreads > 1:
+                assert engine.kernel(80) is engine.advance_parallel
             st = _busy_state(cylinder)
             st.advance(800)
             results.append(st)
@@ -429,8 +429,8 @@ def test_bitwise_reproducible_across_thread_counts(cylinder, monkeypatch):
     a, b = results
     assert a.rebuilds > 1  # the neighbour list was rebuilt along the way
     assert a.step == b.step and a.rebuilds == b.rebuilds
-    # everything but pC and pl, the per-step scratch of the two-pass (parallel) loop
-    for name in ("x", "v", "w", "f", "t", "disp", "pi", "pj", "row_ptr", "col_ptr", "col_idx",
+    for name in ("x", "v", "w", "f", "t", "disp", "pi", "pj", "row_ptr", "slab_ptr",
+                 "slab_members",
                  "hs", "hd", "pF", "pfn", "parea", "ws", "wd", "wfn", "guard", "ids", "box"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
 
@@ -459,3 +459,66 @@ def test_cell_sorting_changes_storage_not_physics(monkeypatch):
                                atol=1e-9 * np.abs(a.v).max())
     np.testing.assert_allclose(b.by_id(b.w), a.by_id(a.w), rtol=0,
                                atol=1e-9 * np.abs(a.w).max())
+
+
+# --------------------------------------------------------------------------- tangential rotation
+@pytest.mark.parametrize("theta", [1e-6, 1e-3, 0.1])
+def test_tangential_spring_rotation_project_and_rescale(theta):
+    """Rotating the contact normal by ``theta`` (no relative motion, slider far away):
+    ``project`` shortens the spring to ``|s| cos(theta)`` and keeps it in the new tangent
+    plane; ``rescale`` keeps its length ``|s|`` exactly (to 1e-15)."""
+    from ipsdem.contact import tangential_spring
+
+    s = np.array([0.0, 2e-4, 0.0])  # tangent to n = z
+    n = np.array([0.0, math.sin(theta), math.cos(theta)])  # z turned towards s by theta
+    for rescale, length in ((False, 2e-4 * math.cos(theta)), (True, 2e-4)):
+        out = np.array(tangential_spring(*s, *n, 0.0, 0.0, 0.0, 1e-6, K, 1e9, rescale))
+        p, force = out[:3], out[3:]
+        assert abs(p @ n) < 1e-18
+        np.testing.assert_allclose(np.linalg.norm(p), length, rtol=1e-15, atol=0)
+        np.testing.assert_allclose(force, -K * p, rtol=1e-15)
+
+
+def test_tangential_rotation_is_a_config_choice():
+    """``material.tangential_rotation`` reaches the kernels; a bad value names the key."""
+    from ipsdem.config import ConfigError, loads_config
+    from ipsdem.simulation import Simulation
+
+    from conftest import lattice_config
+
+    for value, code in (("project", P.ROTATE_PROJECT), ("rescale", P.ROTATE_RESCALE)):
+        text = lattice_config(nx=2, ny=2, nz=2).replace(
+            "[material]", f'[material]\ntangential_rotation = "{value}"')
+        assert Simulation(loads_config(text)).state.par[P.ROTATION] == code
+    bad = lattice_config(nx=2, ny=2, nz=2).replace("[material]",
+                                                   '[material]\ntangential_rotation = "spin"')
+    with pytest.raises(ConfigError, match="material.tangential_rotation"):
+        loads_config(bad)
+
+
+# --------------------------------------------------------------------------- outputs and rebuilds
+@pytest.mark.parametrize("cylinder", [False, True], ids=["periodic", "cylinder"])
+def test_pair_outputs_are_those_of_the_current_state_after_any_advance(cylinder):
+    """After every ``advance`` (whether or not it ended at a rebuild) the pair outputs
+    (force, normal force, area) and the wall forces are those of the current state:
+    ``evaluate`` on the same state gives the normal forces and areas bit for bit and the
+    pair forces to round-off (its springs are projected once more); the state is
+    unchanged."""
+    st = _busy_state(cylinder)
+    rebuilds, touching = st.rebuilds, 0
+    for k in (1, 2, 3, 5, 8, 13, 21, 34):
+        for _ in range(6):
+            st.advance(k)
+            exact = {name: getattr(st, name).copy()
+                     for name in ("pfn", "parea", "wfn", "hs", "hd", "ws", "x", "v", "w")}
+            close = {"pF": st.pF.copy()}  # f and t differ: damping sees other velocities
+            touching += bool(np.any(exact["pfn"] > 0))
+            st.evaluate()
+            for name, before in exact.items():
+                assert np.array_equal(getattr(st, name), before), (k, name)
+            for name, before in close.items():
+                scale = np.abs(before).max()
+                np.testing.assert_allclose(getattr(st, name), before, rtol=0,
+                                           atol=1e-12 * scale, err_msg=f"{k} {name}")
+    assert st.rebuilds > rebuilds + 3  # rebuilds happened along the way
+    assert touching > 12  # and contacts

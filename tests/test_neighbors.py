@@ -20,30 +20,52 @@ def pair_set(pi, pj):
     return set(zip(np.asarray(pi).tolist(), np.asarray(pj).tolist()))
 
 
-def check_structure(n, pi, pj, row_ptr, col_ptr, col_idx):
-    """Half list sorted by key, CSR rows by first member, transposed index by second."""
+def unordered(pi, pj):
+    """Pairs as (smaller, larger) index: the list stores each by its owner first."""
+    return pair_set(np.minimum(pi, pj), np.maximum(pi, pj))
+
+
+def check_structure(n, box, skin, r, pi, pj, row_ptr, slab_ptr, slab_members):
+    """Half list in rows by owner, each row sorted; slabs cover every particle once, and
+    every pair joins one slab to itself or to the next (so that one colour of slabs
+    writes disjoint particles)."""
     npair = len(pi)
-    for a in (pi, pj, row_ptr, col_ptr, col_idx):
+    for a in (pi, pj, row_ptr, slab_ptr, slab_members):
         assert a.dtype == np.int64
-    assert len(pj) == npair and len(col_idx) == npair
-    assert len(row_ptr) == n + 1 and len(col_ptr) == n + 1
+    assert len(pj) == npair and len(row_ptr) == n + 1
     if npair:
-        assert np.all(pi < pj)
+        assert np.all(pi != pj)
         assert pi.min() >= 0 and pj.max() < n
         keys = pi * n + pj
-        assert np.all(np.diff(keys) > 0), "keys i*N+j must be strictly increasing"
+        assert np.all(np.diff(keys) > 0), "rows in particle order, each sorted by partner"
     # rows: pairs row_ptr[i]:row_ptr[i+1] are exactly those with pi == i
     assert row_ptr[0] == 0 and row_ptr[-1] == npair
-    assert np.all(np.diff(row_ptr) >= 0)
     assert np.array_equal(np.diff(row_ptr), np.bincount(pi, minlength=n))
-    for i in range(n):
-        assert np.all(pi[row_ptr[i]:row_ptr[i + 1]] == i)
-    # columns: col_idx[col_ptr[j]:col_ptr[j+1]] lists the pairs with pj == j, ascending
-    assert col_ptr[0] == 0 and col_ptr[-1] == npair
-    assert np.all(np.diff(col_ptr) >= 0)
-    for j in range(n):
-        assert np.array_equal(col_idx[col_ptr[j]:col_ptr[j + 1]], np.nonzero(pj == j)[0])
-    assert np.array_equal(np.sort(col_idx), np.arange(npair))
+    # slabs
+    ns = len(slab_ptr) - 1
+    assert slab_ptr[0] == 0 and slab_ptr[-1] == n and np.all(np.diff(slab_ptr) >= 0)
+    assert np.array_equal(np.sort(slab_members), np.arange(n))
+    slab = np.empty(n, dtype=np.int64)
+    for s in range(ns):
+        members = slab_members[slab_ptr[s]:slab_ptr[s + 1]]
+        assert np.all(np.diff(members) > 0)
+        slab[members] = s
+    periodic = int(box[P.LATERAL]) == P.LATERAL_PERIODIC
+    if periodic:
+        assert ns == 1 or (ns % 2 == 0 and ns >= 4)
+    if npair and ns > 1:
+        si, sj = slab[pi], slab[pj]
+        step = (sj - si) % ns if periodic else sj - si
+        assert np.all((step == 0) | (step == 1)), "a pair reaches beyond the next slab"
+        assert np.all(pi[step == 0] < pj[step == 0])
+        # the two colours: slabs of one colour never write the same particle
+        for colour in (0, 1):
+            owners = [s for s in range(ns) if s % 2 == colour]
+            touched = {}
+            for s in owners:
+                rows = np.flatnonzero(si == s)
+                for q in set(pi[rows].tolist()) | set(pj[rows].tolist()):
+                    assert touched.setdefault(q, s) == s, "two slabs of one colour write q"
 
 
 @st.composite
@@ -117,22 +139,24 @@ def cylinder_configs(draw):
 @given(periodic_configs())
 def test_periodic_pairs_match_brute_force(cfg):
     x, r, box, skin = cfg
-    pi, pj, row_ptr, col_ptr, col_idx = build_pairs(x, r, box, skin)
+    lst = build_pairs(x, r, box, skin)
+    pi, pj = lst[:2]
     bi, bj = brute_force_pairs(x, r, box, skin)
-    assert pair_set(pi, pj) == pair_set(bi, bj)
+    assert unordered(pi, pj) == pair_set(bi, bj)
     assert len(pi) == len(bi)  # no duplicates
-    check_structure(len(r), pi, pj, row_ptr, col_ptr, col_idx)
+    check_structure(len(r), box, skin, r, *lst)
 
 
 @SETTINGS
 @given(cylinder_configs())
 def test_cylinder_pairs_match_brute_force(cfg):
     x, r, box, skin = cfg
-    pi, pj, row_ptr, col_ptr, col_idx = build_pairs(x, r, box, skin)
+    lst = build_pairs(x, r, box, skin)
+    pi, pj = lst[:2]
     bi, bj = brute_force_pairs(x, r, box, skin)
-    assert pair_set(pi, pj) == pair_set(bi, bj)
+    assert unordered(pi, pj) == pair_set(bi, bj)
     assert len(pi) == len(bi)
-    check_structure(len(r), pi, pj, row_ptr, col_ptr, col_idx)
+    check_structure(len(r), box, skin, r, *lst)
 
 
 def test_brute_force_reference_is_minimum_image():
@@ -144,11 +168,11 @@ def test_brute_force_reference_is_minimum_image():
     r = np.ones(3)
     x = np.array([[0.2, 5.0, 0.0], [19.0, 5.0, 0.0], [10.0, 5.0, 0.0]])
     assert pair_set(*brute_force_pairs(x, r, box, 0.1)) == {(0, 1)}  # distance 1.2 < 2.1
-    assert pair_set(*build_pairs(x, r, box, 0.1)[:2]) == {(0, 1)}
+    assert unordered(*build_pairs(x, r, box, 0.1)[:2]) == {(0, 1)}
     box[P.LATERAL] = P.LATERAL_CYLINDER
     box[P.RCYL] = 20.0
     assert pair_set(*brute_force_pairs(x, r, box, 0.1)) == set()  # distance 18.8 without images
-    assert pair_set(*build_pairs(x, r, box, 0.1)[:2]) == set()
+    assert unordered(*build_pairs(x, r, box, 0.1)[:2]) == set()
 
 
 def test_periodic_pairs_for_positions_outside_the_box():
@@ -159,11 +183,11 @@ def test_periodic_pairs_for_positions_outside_the_box():
     box[P.LY] = 20.0
     r = np.ones(2)
     x = np.array([[2.5, 5.0, 0.0], [4.3, 5.0, 0.0]])  # touching: distance 1.8 < 2
-    assert pair_set(*build_pairs(x, r, box, 0.2)[:2]) == {(0, 1)}
+    assert unordered(*build_pairs(x, r, box, 0.2)[:2]) == {(0, 1)}
     shifted = x.copy()
     shifted[0, 0] += 20.0  # the image of particle 0 one box length along +x
     assert pair_set(*brute_force_pairs(shifted, r, box, 0.2)) == {(0, 1)}
-    assert pair_set(*build_pairs(shifted, r, box, 0.2)[:2]) == {(0, 1)}
+    assert unordered(*build_pairs(shifted, r, box, 0.2)[:2]) == {(0, 1)}
 
 
 @st.composite
@@ -260,7 +284,7 @@ def test_state_rebuild_carries_history_by_key(sort, monkeypatch):
     if sort:
         assert not np.array_equal(stt.ids, np.arange(150))
     bi, bj = brute_force_pairs(stt.x, stt.r, box, par[P.SKIN])
-    assert pair_set(stt.pi, stt.pj) == pair_set(bi, bj)
+    assert unordered(stt.pi, stt.pj) == pair_set(bi, bj)
     kept = 0
     keys, sign = canonical_keys(stt.pi, stt.pj, stt.ids, stt.n)
     for q, k in enumerate(keys):
@@ -271,3 +295,30 @@ def test_state_rebuild_carries_history_by_key(sort, monkeypatch):
         else:
             assert np.all(stt.hs[q] == 0.0) and stt.hd[q] == 0.0
     assert 0 < kept < len(stt.pi)
+
+
+# ---------------------------------------------------------------- periodic arithmetic of the step
+@SETTINGS
+@given(st.floats(1e-3, 1e3), st.floats(0.0, 1.0, exclude_max=True),
+       st.floats(0.0, 1.0, exclude_max=True))
+def test_wrapped_image_equals_minimum_image_inside_the_box(length, a, b):
+    """For two positions in ``[0, L)`` the branch form used by the force loop gives the
+    minimum image exactly (bit for bit)."""
+    from ipsdem.space import minimum_image, wrapped_image
+
+    d = a * length - b * length
+    assert wrapped_image(d, length) == minimum_image(d, length)
+
+
+@SETTINGS
+@given(st.floats(1e-3, 1e3), st.floats(-1.0, 2.0))
+def test_wrap_folds_into_the_box(length, u):
+    """``wrap`` returns a position in ``[0, L)`` that differs from the input by a whole
+    number of box lengths (to round-off), whether or not it took the fast path."""
+    from ipsdem.space import wrap
+
+    x = u * length
+    y = wrap(x, length)
+    assert 0.0 <= y < length
+    k = round((x - y) / length)
+    assert abs(x - y - k * length) <= 4 * np.spacing(max(abs(x), length))

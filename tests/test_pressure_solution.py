@@ -389,3 +389,59 @@ def test_analytical_model_inverts_and_scales():
     np.testing.assert_allclose(rate_vs_porosity(phi, 2.16e6, 33.5e-6, 313.15), 2 * base)
     np.testing.assert_allclose(rate_vs_porosity(phi, 1.08e6, 67e-6, 313.15), base / 8)
     assert np.all(np.diff(base) < 0)  # slower as porosity falls
+
+
+# ---------------------------------------------------------------- adaptive Z: the sample's rate
+def _adaptive_lattice(sample_rate: bool):
+    sim = Simulation(loads_config(lattice_config(nx=3, ny=3, nz=3, extra_phases=f"""
+[[phase]]
+kind = "hold"
+stress = 1e6
+pressure_solution = true
+until = {{ steps = 3000 }}
+[pressure_solution]
+z = 1e-12
+scaling = "adaptive"
+adaptive = {{ inertial_number = 1e-4, sample_rate = {str(sample_rate).lower()}, rate_window = 500 }}
+""")))
+    sim.run(progress=False)
+    return sim
+
+
+def test_sample_rate_bound_follows_the_strain_rate_per_z():
+    """The running mean of rate / Z, and the bound ``I sqrt(sigma / rho) / (d <rate / Z>)``.
+
+    A chunk whose plane moved by ``dh`` adds ``(dh / (h dt)) / Z`` with weight
+    ``n / rate_window``; a sample compacting faster than the contacts' approach
+    (grains collapsing into pores) then lowers Z below the contact bound, in
+    proportion to the rate.
+    """
+    sim = _adaptive_lattice(True)
+    sc, st = sim.scaling, sim.state
+    sc.rate_per_z = float("nan")
+    z_contacts = sc.adaptive_target()
+    # a sample rate 10x what the contact bound allows: Z falls tenfold below it
+    speed = 1e-4 * math.sqrt(1e6 / RHO)
+    d = 2.0 * sim.derived.r_mean
+    sc.rate_per_z = 10 * speed / (d * z_contacts)
+    np.testing.assert_allclose(sc.adaptive_target(), z_contacts / 10, rtol=1e-12)
+    # a slow sample leaves the contact bound in charge
+    sc.rate_per_z = 0.1 * speed / (d * z_contacts)
+    assert sc.adaptive_target() == z_contacts
+    # the running mean: one chunk of n steps in which the plane came down by dh
+    sc.rate_per_z, sc.last_height = 2.0, float(st.box[P.ZTOP] - st.box[P.ZBOT])
+    dh, n, dt = 1e-6, 100, sim.derived.dt
+    st.box[P.ZTOP] -= dh
+    sc._measure_rate(n, n * dt)
+    h = float(st.box[P.ZTOP] - st.box[P.ZBOT])
+    sample = dh / (h * n * dt) / sc.z
+    np.testing.assert_allclose(sc.rate_per_z, 2.0 + n / 500 * (sample - 2.0), rtol=1e-9)
+
+
+def test_sample_rate_bound_on_a_lattice_changes_little():
+    """On the simple cubic lattice compaction is affine: the sample's inertial number
+    ``rate d sqrt(rho/sigma)`` equals the contacts' ``V_ps sqrt(rho/sigma)``, so the
+    two bounds agree and Z is nearly the same with or without the sample's."""
+    z = {flag: _adaptive_lattice(flag).scaling.z for flag in (False, True)}
+    assert z[True] <= z[False]
+    assert z[True] > 0.8 * z[False]

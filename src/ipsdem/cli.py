@@ -88,11 +88,14 @@ def run(config: Path, output: Path | None, quiet: bool, threads: int | None,
 @main.command()
 @click.argument("results", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
-def resume(results: Path, quiet: bool) -> None:
+@click.option("--threads", type=click.IntRange(min=1), default=None,
+              help="Worker threads for the compiled kernels (overrides run.threads; the "
+                   "results are the same for any number).")
+def resume(results: Path, quiet: bool, threads: int | None) -> None:
     """Continue an interrupted or killed run from its last checkpoint."""
     from ipsdem.simulation import resume as resume_run
 
-    _guarded(lambda: resume_run(results, progress=not quiet), results)
+    _guarded(lambda: resume_run(results, progress=not quiet, threads=threads), results)
 
 
 def rate_table(results_path: Path, step: float = 0.005) -> str:

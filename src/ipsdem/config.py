@@ -96,6 +96,10 @@ class Material(_Model):
     normal_stiffness: PositiveFloat = 2.65e9
     shear_stiffness: PositiveFloat | None = None  # default: normal_stiffness
     friction: NonNegFloat = 0.6
+    # how the tangential spring follows the contact's rotation: "project" onto the new
+    # tangent plane (LAMMPS gran/hooke/history, the paper's code) or also "rescale" it
+    # to its old length
+    tangential_rotation: Literal["project", "rescale"] = "project"
 
 
 class Walls(_Model):
@@ -154,10 +158,12 @@ class RealKinetics(_Model):
 
 
 class AdaptiveScaling(_Model):
-    """Quasi-static acceleration: the model's Z follows the slowest of two bounds.
+    """Quasi-static acceleration: the model's Z follows the slowest of its bounds.
 
     The inertial number of the contacts' approach, ``I = <V_ps> sqrt(rho / sigma)``
-    over the strong contacts, is held at ``inertial_number``; and no strong
+    over the strong contacts, is held at ``inertial_number``; with ``sample_rate``
+    so is that of the whole sample, ``I = rate d sqrt(rho / sigma)`` with its
+    axial strain rate (a running mean over ``rate_window`` steps); and no strong
     contact's dissolved overlap grows by more than ``max_growth`` of its elastic
     overlap in one step.  Z drops to these bounds at once and rises by at most the
     factor ``max_change`` per update.  In servo phases, a mean relative stress
@@ -169,6 +175,8 @@ class AdaptiveScaling(_Model):
     max_growth: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.01
     stress_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-2
     max_change: Annotated[float, Field(gt=1.0, le=10.0)] = 1.1
+    sample_rate: bool = False
+    rate_window: Annotated[int, Field(ge=1)] = 2000
     z_min: PositiveFloat | None = None
     z_max: PositiveFloat | None = None
 

@@ -6,18 +6,19 @@ more than half the skin) or when the state blows up.  One step, in order:
 
 1. half kick and drift (velocity Verlet, translation and rotation), periodic
    wrap; the top plane moves by its velocity;
-2. pair pass: contact forces and history of every listed pair
-   (:func:`ipsdem.forces.pair_force`);
-3. particle pass: each particle's sum over its pairs, its wall contacts
-   (:func:`ipsdem.forces.wall_force`), gravity, damping, then the second half
-   kick;
-4. serial pass: wall stresses, the servo's new velocity, the largest
-   displacement since the last rebuild, blow-up checks.
+2. pair pass, in two colours of slabs (see :mod:`ipsdem.neighbors`): for each
+   particle, the contact forces and history of the pairs in its row
+   (:func:`ipsdem.forces.pair_force`), added to the partner at once and to
+   the particle itself at the end of the row;
+3. particle pass: its wall contacts (:func:`ipsdem.forces.wall_force`),
+   gravity, damping, then the second half kick and the blow-up checks;
+4. serial: wall stresses and the servo's new velocity.
 
-The parallel loop runs passes 2 and 3 with ``prange``; each writes only its own
-pair or particle, and a particle's pairs are summed in pair order.  The serial
-loop instead adds each pair's force to both particles as pass 2 goes, which is
-the same order; so the result is bitwise the same for any number of threads.
+The parallel loop runs each colour of slabs, and passes 1 and 3, with
+``prange``; the slabs of one colour write disjoint particles.  Each
+particle's forces are summed in an order set by the neighbour list alone,
+so the serial and parallel loops give the same result bit for bit, for any
+number of threads.
 """
 
 import math
@@ -52,6 +53,8 @@ from ipsdem.params import (
     PS_WALLS,
     PS_Z,
     RCYL,
+    ROTATE_RESCALE,
+    ROTATION,
     SIGMA_BOT,
     SIGMA_TARGET,
     SIGMA_TOP,
@@ -67,7 +70,7 @@ from ipsdem.params import (
     ZBOT,
     ZTOP,
 )
-from ipsdem.space import minimum_image, wrap
+from ipsdem.space import wrap, wrapped_image
 
 # info[]: what a call of advance reports back
 INFO_REBUILD = 0  # 1.0 when the neighbour list must be rebuilt before the next step
@@ -77,7 +80,8 @@ INFO_PARTICLE = 3  # index of the offending particle
 INFO_STEP = 4  # step (within the call) at which it happened
 INFO_SERVO_SUM = 5  # sum of |sigma - target| / target over the steps since reset
 INFO_SERVO_COUNT = 6  # number of steps in that sum
-NINFO = 7
+INFO_DRIFTED = 7  # 1.0 when the next step's half kick and drift are done (forces pending)
+NINFO = 8
 
 
 def _measure_walls(wfn, box):
@@ -122,6 +126,31 @@ def _servo(box, info):
 
 
 @njit(cache=True, inline="always")
+def _kick_drift(i, x, v, w, f, t, disp, inv_m, inv_i, half, dt, periodic, lx, ly, lim2):
+    """First half kick and drift of particle ``i``; 1 if it has now moved more than half
+    the skin since the last rebuild, else 0."""
+    for d in range(3):
+        v[i, d] += half * f[i, d] * inv_m[i]
+        w[i, d] += half * t[i, d] * inv_i[i]
+        dd = v[i, d] * dt
+        x[i, d] += dd
+        disp[i, d] += dd
+    if periodic:
+        x[i, 0] = wrap(x[i, 0], lx)
+        x[i, 1] = wrap(x[i, 1], ly)
+    if disp[i, 0] ** 2 + disp[i, 1] ** 2 + disp[i, 2] ** 2 > lim2:
+        return 1
+    return 0
+
+
+@njit(cache=True, inline="always")
+def _speed_ok(v, x, i, vmax2):
+    """Whether particle ``i`` is finite and within the speed limit."""
+    sp = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
+    return sp <= vmax2 and math.isfinite(x[i, 2])
+
+
+@njit(cache=True, inline="always")
 def _wall_geometry(slot, x0, x1, x2, zbot, ztop, vtop, rcyl):
     """Distance from the centre to wall ``slot``, the wall's normal into the sphere, and
     the wall's z velocity: bottom plane (+z), top plane (-z), cylinder (towards the axis)."""
@@ -136,36 +165,33 @@ def _wall_geometry(slot, x0, x1, x2, zbot, ztop, vtop, rcyl):
 
 
 def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
-            pi, pj, row_ptr, col_ptr, col_idx, hs, hd, pF, pC, pl, pfn, parea,
-            ws, wd, wfn, par, box, guard, info, evaluate, scatter):
+            pj, row_ptr, slab_ptr, slab_members, hs, hd, pF, pfn, parea,
+            ws, wd, wfn, par, box, guard, info, evaluate):
     """Advance up to ``nsteps`` steps; return the number of steps taken.
 
-    ``scatter`` (serial loop only) adds each pair's force to both particles
-    as the pair is computed, instead of summing per particle in a second
-    pass; both add in pair order, so the results are bitwise the same.
-
     With ``evaluate`` true, only compute the forces, torques and wall
-    stresses of the current state, leaving it unchanged (tangential springs
-    are rotated into the current tangent plane and capped by the slider, as
-    the next step would do) and return 0.
+    stresses of the current state and return 0; the forces use the
+    tangential springs as the next step would (rotated into the current
+    tangent plane, capped by the slider), but no history is written.
 
     Arrays: positions ``x``, velocities ``v``, angular velocities ``w``,
     forces ``f`` and torques ``t`` (N, 3); ``disp`` (N, 3) displacement since
-    the last rebuild; ``r``, ``m``, ``inv_m``, ``inv_i`` (N,).  Pair arrays
-    as built by :func:`ipsdem.neighbors.build_pairs`, with history ``hs``
-    (P, 3) tangential displacement and ``hd`` (P,) dissolved overlap, and
-    outputs ``pF`` (P, 3: force on i), ``pfn``, ``parea`` (P,), and for the
-    two-pass (parallel) loop ``pC`` (P, 3: n x Ft) and the branch lengths ``pl``
-    (P, 2).  Wall-contact history ``ws`` (N, 3
-    walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par`` and ``box``
-    as in :mod:`ipsdem.params`; ``guard`` (N,) the largest elastic overlap of
-    each sphere over its radius; ``info`` (NINFO,) reports.
+    the last rebuild; ``r``, ``m``, ``inv_m``, ``inv_i`` (N,).  The list as
+    built by :func:`ipsdem.neighbors.build_pairs` (partners ``pj``, rows
+    ``row_ptr``, slabs ``slab_ptr``, ``slab_members``), with history ``hs``
+    (P, 3) tangential displacement and ``hd`` (P,) dissolved overlap; the
+    pair outputs ``pF`` (P, 3: force on the owner), ``pfn`` and ``parea``
+    (P,) are written on the last step of a call only.  Wall-contact history
+    ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par``
+    and ``box`` as in :mod:`ipsdem.params`; ``guard`` (N,) the largest
+    elastic overlap of each sphere over its radius; ``info`` (NINFO,) reports.
 
     Velocity Verlet: ``v += dt/2 F/m; x += dt v; F = F(x, v); v += dt/2 F/m``
     (and likewise for rotation; derived, standard DEM practice).
     """
     n = x.shape[0]
-    npair = pi.shape[0]
+    nslab = slab_ptr.shape[0] - 1
+    ncolour = 1 if nslab == 1 else 2
     dt = par[DT]
     hist_dt = 0.0 if evaluate else dt
     half = 0.5 * dt
@@ -179,6 +205,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
     kn = par[KN]
     ks = par[KS]
     mu = par[MU]
+    rescale = int(par[ROTATION]) == ROTATE_RESCALE
     kwn = par[KWN]
     kws = par[KWS]
     muw = par[MUW]
@@ -190,131 +217,131 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
     z = par[PS_Z]
     rcyl = box[RCYL]
     zbot = box[ZBOT]
+    if nsteps <= 0 and not evaluate:
+        return 0
+    # a call that returned for a rebuild has done the next step's half kick and drift
+    drifted = info[INFO_DRIFTED] != 0.0 and not evaluate
+    if not evaluate:
+        info[INFO_DRIFTED] = 0.0
     for step in range(max(nsteps, 1) if evaluate else nsteps):
-        if not evaluate:
+        if step == 0:  # later steps drift in the particle pass of the step before
+            moved = 0  # particles that have moved more than half the skin since the rebuild
             for i in prange(n):
-                for d in range(3):
-                    v[i, d] += half * f[i, d] * inv_m[i]
-                    w[i, d] += half * t[i, d] * inv_i[i]
-                    dd = v[i, d] * dt
-                    x[i, d] += dd
-                    disp[i, d] += dd
-                    if scatter:  # the pair pass adds into f and t
-                        f[i, d] = 0.0
-                        t[i, d] = 0.0
-                if scatter:
-                    guard[i] = 0.0
-                if periodic:
-                    x[i, 0] = wrap(x[i, 0], lx)
-                    x[i, 1] = wrap(x[i, 1], ly)
-            box[ZTOP] += box[VTOP] * dt
-        ztop = box[ZTOP]
-        vtop = box[VTOP]
-        if scatter and evaluate:
-            for i in range(n):
-                for d in range(3):
+                if not evaluate and not drifted:
+                    moved += _kick_drift(i, x, v, w, f, t, disp, inv_m, inv_i, half, dt,
+                                         periodic, lx, ly, lim2)
+                for d in range(3):  # the pair pass adds into f and t
                     f[i, d] = 0.0
                     t[i, d] = 0.0
                 guard[i] = 0.0
-        # pair pass: each pair writes only its own entries (and, serially, its particles')
-        for k in prange(npair):
-            i = pi[k]
-            j = pj[k]
-            d0 = x[i, 0] - x[j, 0]
-            d1 = x[i, 1] - x[j, 1]
-            d2 = x[i, 2] - x[j, 2]
-            if periodic:
-                d0 = minimum_image(d0, lx)
-                d1 = minimum_image(d1, ly)
-            (touch, fn, F0, F1, F2, C0, C1, C2, li, lj, area, s0, s1, s2, dl) = pair_force(
-                d0, d1, d2, r[i], r[j], v[i, 0], v[i, 1], v[i, 2], v[j, 0], v[j, 1], v[j, 2],
-                w[i, 0], w[i, 1], w[i, 2], w[j, 0], w[j, 1], w[j, 2],
-                hs[k, 0], hs[k, 1], hs[k, 2], hd[k], kn, ks, mu, law, c, z, hist_dt)
-            hs[k, 0] = s0
-            hs[k, 1] = s1
-            hs[k, 2] = s2
-            hd[k] = dl
-            pF[k, 0] = F0
-            pF[k, 1] = F1
-            pF[k, 2] = F2
-            if not scatter:  # read back by the particle pass
-                pC[k, 0] = C0
-                pC[k, 1] = C1
-                pC[k, 2] = C2
-                pl[k, 0] = li
-                pl[k, 1] = lj
-            pfn[k] = fn
-            parea[k] = area
-            if scatter:  # serial loop only: add to both particles at once, in pair order
-                f[i, 0] += F0
-                f[i, 1] += F1
-                f[i, 2] += F2
-                f[j, 0] -= F0
-                f[j, 1] -= F1
-                f[j, 2] -= F2
-                t[i, 0] += li * C0
-                t[i, 1] += li * C1
-                t[i, 2] += li * C2
-                t[j, 0] += lj * C0
-                t[j, 1] += lj * C1
-                t[j, 2] += lj * C2
-                guard[i] = max(guard[i], fn)
-                guard[j] = max(guard[j], fn)
-        # particle pass: sums over the particle's pairs in pair order, walls, gravity
+            if not evaluate and not drifted:
+                box[ZTOP] += box[VTOP] * dt
+                if moved > 0:  # rebuild before computing forces
+                    info[INFO_REBUILD] = 1.0
+                    info[INFO_DRIFTED] = 1.0
+                    return step
+        last = evaluate or step == nsteps - 1
+        # the last step of a call leaves every pair's force, normal force and area
+        record = last
+        ztop = box[ZTOP]
+        vtop = box[VTOP]
+        # pair pass: slabs of one colour write disjoint particles
+        for colour in range(ncolour):
+            for q in prange((nslab - colour + ncolour - 1) // ncolour):
+                s = q * ncolour + colour
+                for u in range(slab_ptr[s], slab_ptr[s + 1]):
+                    i = slab_members[u]
+                    xi0 = x[i, 0]
+                    xi1 = x[i, 1]
+                    xi2 = x[i, 2]
+                    ri = r[i]
+                    vi0 = v[i, 0]
+                    vi1 = v[i, 1]
+                    vi2 = v[i, 2]
+                    wi0 = w[i, 0]
+                    wi1 = w[i, 1]
+                    wi2 = w[i, 2]
+                    fi0 = f[i, 0]
+                    fi1 = f[i, 1]
+                    fi2 = f[i, 2]
+                    ti0 = t[i, 0]
+                    ti1 = t[i, 1]
+                    ti2 = t[i, 2]
+                    gi = guard[i]
+                    for k in range(row_ptr[i], row_ptr[i + 1]):
+                        j = pj[k]
+                        d0 = xi0 - x[j, 0]
+                        d1 = xi1 - x[j, 1]
+                        d2 = xi2 - x[j, 2]
+                        if periodic:
+                            d0 = wrapped_image(d0, lx)
+                            d1 = wrapped_image(d1, ly)
+                        (touch, fn, F0, F1, F2, C0, C1, C2, li, lj, area, s0, s1, s2,
+                         dl) = pair_force(
+                            d0, d1, d2, ri, r[j], vi0, vi1, vi2,
+                            v[j, 0], v[j, 1], v[j, 2], wi0, wi1, wi2,
+                            w[j, 0], w[j, 1], w[j, 2], hs[k, 0], hs[k, 1], hs[k, 2], hd[k],
+                            kn, ks, mu, law, c, z, hist_dt, rescale)
+                        if not evaluate:
+                            hs[k, 0] = s0
+                            hs[k, 1] = s1
+                            hs[k, 2] = s2
+                            hd[k] = dl
+                        if record:
+                            pF[k, 0] = F0
+                            pF[k, 1] = F1
+                            pF[k, 2] = F2
+                            pfn[k] = fn
+                            parea[k] = area
+                        if touch != 0.0:
+                            fi0 += F0
+                            fi1 += F1
+                            fi2 += F2
+                            ti0 += li * C0
+                            ti1 += li * C1
+                            ti2 += li * C2
+                            gi = max(gi, fn)
+                            f[j, 0] -= F0
+                            f[j, 1] -= F1
+                            f[j, 2] -= F2
+                            t[j, 0] += lj * C0
+                            t[j, 1] += lj * C1
+                            t[j, 2] += lj * C2
+                            guard[j] = max(guard[j], fn)
+                    f[i, 0] = fi0
+                    f[i, 1] = fi1
+                    f[i, 2] = fi2
+                    t[i, 0] = ti0
+                    t[i, 1] = ti1
+                    t[i, 2] = ti2
+                    guard[i] = gi
+        # particle pass: walls, gravity, damping, second half kick; then, but for the
+        # last step, the next step's first half kick and drift
+        bad = 0  # particles too fast, not finite, or overlapping too much
+        moved = 0
         for i in prange(n):
-            if scatter:
-                f0 = f[i, 0]
-                f1 = f[i, 1]
-                f2 = f[i, 2]
-                c0 = t[i, 0]
-                c1 = t[i, 1]
-                c2 = t[i, 2]
-                fmax = guard[i]
-            else:
-                f0 = 0.0
-                f1 = 0.0
-                f2 = 0.0
-                c0 = 0.0
-                c1 = 0.0
-                c2 = 0.0
-                fmax = 0.0
-                # pairs where i is second come first in pair order (their first member is
-                # smaller), then its own row: the order in which the serial loop adds them
-                for q in range(col_ptr[i], col_ptr[i + 1]):
-                    k = col_idx[q]
-                    fmax = max(fmax, pfn[k])
-                    f0 -= pF[k, 0]
-                    f1 -= pF[k, 1]
-                    f2 -= pF[k, 2]
-                    arm = pl[k, 1]
-                    c0 += arm * pC[k, 0]
-                    c1 += arm * pC[k, 1]
-                    c2 += arm * pC[k, 2]
-                for k in range(row_ptr[i], row_ptr[i + 1]):
-                    fmax = max(fmax, pfn[k])
-                    f0 += pF[k, 0]
-                    f1 += pF[k, 1]
-                    f2 += pF[k, 2]
-                    arm = pl[k, 0]
-                    c0 += arm * pC[k, 0]
-                    c1 += arm * pC[k, 1]
-                    c2 += arm * pC[k, 2]
-            t0 = -c0
-            t1 = -c1
-            t2 = -c2
+            f0 = f[i, 0]
+            f1 = f[i, 1]
+            f2 = f[i, 2]
+            t0 = -t[i, 0]
+            t1 = -t[i, 1]
+            t2 = -t[i, 2]
             ri = r[i]
             wmax = 0.0
             for slot in range(nwall):
                 h, nx, ny, nz, vz = _wall_geometry(slot, x[i, 0], x[i, 1], x[i, 2], zbot, ztop,
                                                    vtop, rcyl)
+                if h >= ri and wfn[i, slot] == 0.0 and wd[i, slot] == 0.0:
+                    continue  # apart now and before: the history is zero and stays so
                 (fn, a0, a1, a2, b0, b1, b2, s0, s1, s2, dl) = wall_force(
                     h, nx, ny, nz, ri, v[i, 0], v[i, 1], v[i, 2], w[i, 0], w[i, 1], w[i, 2], vz,
                     ws[i, slot, 0], ws[i, slot, 1], ws[i, slot, 2], wd[i, slot],
-                    kwn, kws, muw, wall_law, c, z, hist_dt)
-                ws[i, slot, 0] = s0
-                ws[i, slot, 1] = s1
-                ws[i, slot, 2] = s2
-                wd[i, slot] = dl
+                    kwn, kws, muw, wall_law, c, z, hist_dt, rescale)
+                if not evaluate:
+                    ws[i, slot, 0] = s0
+                    ws[i, slot, 1] = s1
+                    ws[i, slot, 2] = s2
+                    wd[i, slot] = dl
                 wfn[i, slot] = fn
                 wmax = max(wmax, fn)
                 f0 += a0
@@ -331,7 +358,8 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
                 t0 = local_damping(t0, w[i, 0], alpha)
                 t1 = local_damping(t1, w[i, 1], alpha)
                 t2 = local_damping(t2, w[i, 2], alpha)
-            guard[i] = max(fmax / kn, wmax / kwn) / ri
+            ratio = max(guard[i] / kn, wmax / kwn) / ri
+            guard[i] = ratio
             f[i, 0] = f0
             f[i, 1] = f1
             f[i, 2] = f2
@@ -339,32 +367,43 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
             t[i, 1] = t1
             t[i, 2] = t2
             if not evaluate:
-                for d in range(3):
-                    v[i, d] += half * f[i, d] * inv_m[i]
-                    w[i, d] += half * t[i, d] * inv_i[i]
+                v[i, 0] += half * f0 * inv_m[i]
+                v[i, 1] += half * f1 * inv_m[i]
+                v[i, 2] += half * f2 * inv_m[i]
+                w[i, 0] += half * t0 * inv_i[i]
+                w[i, 1] += half * t1 * inv_i[i]
+                w[i, 2] += half * t2 * inv_i[i]
+                if not _speed_ok(v, x, i, vmax2) or ratio > omax:
+                    bad += 1  # left as it is, for the report
+                elif not last:  # the next step's half kick and drift
+                    moved += _kick_drift(i, x, v, w, f, t, disp, inv_m, inv_i, half, dt,
+                                         periodic, lx, ly, lim2)
+                    for d in range(3):
+                        f[i, d] = 0.0
+                        t[i, d] = 0.0
+                    guard[i] = 0.0
         _measure_walls(wfn, box)
         if evaluate:
             return 0
         _servo(box, info)
-        maxd = 0.0
-        for i in range(n):
-            sp = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
-            if not sp <= vmax2 or not math.isfinite(x[i, 2]):
-                info[INFO_BLOWUP] = 1.0
-                info[INFO_PARTICLE] = i
-                info[INFO_STEP] = step
+        if bad > 0:
+            for i in range(n):
+                if not _speed_ok(v, x, i, vmax2):
+                    info[INFO_BLOWUP] = 1.0
+                    info[INFO_PARTICLE] = i
+                    info[INFO_STEP] = step
+                    return step + 1
+                if guard[i] > omax:
+                    info[INFO_BLOWUP] = 2.0
+                    info[INFO_PARTICLE] = i
+                    info[INFO_STEP] = step
+                    return step + 1
+        if not last:
+            box[ZTOP] += box[VTOP] * dt
+            if moved > 0:  # drifted already: rebuild before computing forces
+                info[INFO_REBUILD] = 1.0
+                info[INFO_DRIFTED] = 1.0
                 return step + 1
-            if guard[i] > omax:
-                info[INFO_BLOWUP] = 2.0
-                info[INFO_PARTICLE] = i
-                info[INFO_STEP] = step
-                return step + 1
-            dd = disp[i, 0] ** 2 + disp[i, 1] ** 2 + disp[i, 2] ** 2
-            if dd > maxd:
-                maxd = dd
-        if maxd > lim2:
-            info[INFO_REBUILD] = 1.0
-            return step + 1
     return nsteps
 
 
@@ -386,15 +425,18 @@ def _variant(func, suffix):
 
 _measure_walls = njit(cache=True, inline="always")(_measure_walls)
 _servo = njit(cache=True, inline="always")(_servo)
-advance_serial = njit(cache=True)(_variant(advance, "_serial"))
-advance_parallel = njit(cache=True, parallel=True)(_variant(advance, "_parallel"))
+# contract: fused multiply-adds (one rounding instead of two); the same in both loops
+_FASTMATH = set()
+advance_serial = njit(cache=True, fastmath=_FASTMATH)(_variant(advance, "_serial"))
+advance_parallel = njit(cache=True, parallel=True, fastmath=_FASTMATH)(
+    _variant(advance, "_parallel"))
 
 #: particles from which the parallel loop is used when more than one thread is set
 PARALLEL_MIN_PARTICLES = 2000
 
 
 def kernel(n_particles: int):
-    """The compiled loop to use for a system of this size, and whether it scatters."""
+    """The compiled loop to use for a system of this size (the results are the same)."""
     if n_particles >= PARALLEL_MIN_PARTICLES and numba.get_num_threads() > 1:
-        return advance_parallel, False
-    return advance_serial, True
+        return advance_parallel
+    return advance_serial

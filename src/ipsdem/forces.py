@@ -22,7 +22,7 @@ import math
 from numba import njit
 
 from ipsdem.contact import (
-    lens_radius_sq,
+    lens_radius_sq_from_branch,
     linear_normal_force,
     plane_radius_sq,
     pressure_solution_rate,
@@ -32,12 +32,13 @@ from ipsdem.contact import (
 
 @njit(cache=True, inline="always")
 def pair_force(d0, d1, d2, ri, rj, vi0, vi1, vi2, vj0, vj1, vj2, wi0, wi1, wi2, wj0, wj1, wj2,
-               s0, s1, s2, delta, kn, ks, mu, law, c, z, dt):
+               s0, s1, s2, delta, kn, ks, mu, law, c, z, dt, rescale):
     """One sphere-sphere contact, separation ``d = x_i - x_j`` (minimum image).
 
     ``s`` is the contact's tangential displacement and ``delta`` its dissolved
     overlap (its history); ``dt`` the step over which the history advances
-    (0 to evaluate without advancing).  Returns 15 values: ``touch`` (1.0 if
+    (0 to evaluate without advancing), ``rescale`` how the spring is rotated
+    (see :func:`ipsdem.contact.tangential_spring`).  Returns 15 values: ``touch`` (1.0 if
     the spheres intersect, else 0.0 and everything else 0: the history is
     lost when the contact is, paper section 3.1), ``Fn``, the force on ``i``
     ``F`` (3), ``n x Ft`` (3), the branch lengths ``l_i``, ``l_j``, the contact
@@ -47,8 +48,10 @@ def pair_force(d0, d1, d2, ri, rj, vi0, vi1, vi2, vj0, vj1, vj2, wi0, wi1, wi2, 
     rsum = ri + rj
     if dist2 >= rsum * rsum:
         return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    # 1/d as d / d^2: the square root and the division run side by side, not one after
+    # the other (every later line waits for n)
     dist = math.sqrt(dist2)
-    inv = 1.0 / dist
+    inv = dist * (1.0 / dist2)
     nx = d0 * inv
     ny = d1 * inv
     nz = d2 * inv
@@ -64,8 +67,8 @@ def pair_force(d0, d1, d2, ri, rj, vi0, vi1, vi2, vj0, vj1, vj2, wi0, wi1, wi2, 
     vc2 = vi2 - vj2 - (wr0 * ny - wr1 * nx)
     vn = vc0 * nx + vc1 * ny + vc2 * nz
     s0, s1, s2, t0, t1, t2 = tangential_spring(
-        s0, s1, s2, nx, ny, nz, vc0 - vn * nx, vc1 - vn * ny, vc2 - vn * nz, dt, ks, mu * fn)
-    area = math.pi * lens_radius_sq(dist, ri, rj)
+        s0, s1, s2, nx, ny, nz, vc0 - vn * nx, vc1 - vn * ny, vc2 - vn * nz, dt, ks, mu * fn, rescale)
+    area = math.pi * lens_radius_sq_from_branch(ri, li)
     if law != 0:
         delta += pressure_solution_rate(law, c, z, fn, area) * dt
     return (1.0, fn, fn * nx + t0, fn * ny + t1, fn * nz + t2,
@@ -75,7 +78,7 @@ def pair_force(d0, d1, d2, ri, rj, vi0, vi1, vi2, vj0, vj1, vj2, wi0, wi1, wi2, 
 
 @njit(cache=True, inline="always")
 def wall_force(h, nx, ny, nz, r, v0, v1, v2, w0, w1, w2, vwall_z, s0, s1, s2, delta,
-               kn, ks, mu, law, c, z, dt):
+               kn, ks, mu, law, c, z, dt, rescale):
     """One sphere-wall contact: centre at distance ``h`` from the wall, normal ``n``
     pointing from the wall into the sphere; the wall moves at ``vwall_z`` along z.
 
@@ -95,7 +98,7 @@ def wall_force(h, nx, ny, nz, r, v0, v1, v2, w0, w1, w2, vwall_z, s0, s1, s2, de
     vc2 = v2 - h * (w0 * ny - w1 * nx) - vwall_z
     vn = vc0 * nx + vc1 * ny + vc2 * nz
     s0, s1, s2, t0, t1, t2 = tangential_spring(
-        s0, s1, s2, nx, ny, nz, vc0 - vn * nx, vc1 - vn * ny, vc2 - vn * nz, dt, ks, mu * fn)
+        s0, s1, s2, nx, ny, nz, vc0 - vn * nx, vc1 - vn * ny, vc2 - vn * nz, dt, ks, mu * fn, rescale)
     if law != 0:
         area = math.pi * plane_radius_sq(r, h)
         delta += pressure_solution_rate(law, c, z, fn, area) * dt

@@ -1,15 +1,23 @@
 """Neighbour search: a cell list with a Verlet skin, and contact history carried by pair key.
 
-The list is a half list: each pair ``(i, j)`` with ``i < j`` appears once, sorted by
-its key ``i * N + j``, so that its entries form one row per particle ``i``
-(compressed-row form, ``row_ptr``).  A transposed index (``col_ptr``,
-``col_idx``) lists, for every particle ``j``, the pairs in which it is the
-second member; the force accumulation reads both and so needs no atomic
-writes.  A pair is listed when its centres are closer than ``r_i + r_j +
-skin``; the list stays valid until some particle has moved more than half
-the skin.  Periodic pairs use the minimum image, so a pair has one key
-whichever image it is seen through; this needs box lengths of at least twice
-the largest cut-off, which the configuration checks.
+The list is a half list: each pair appears once, in the row of its owner (its
+first member ``pi``), rows in compressed-row form (``row_ptr``), each row sorted
+by partner index.  A pair is listed when its centres are closer than
+``r_i + r_j + skin``; the list stays valid until some particle has moved more
+than half the skin.  Periodic pairs use the minimum image, so a pair has one
+key whichever image it is seen through; this needs box lengths of at least
+twice the largest cut-off, which the configuration checks.
+
+Slabs make the force loop safe to run in parallel without atomic writes or a
+second pass (derived, a two-colouring of a domain decomposition): the box is
+cut along x into ``S`` slabs at least one cut-off wide, and a pair is owned
+by the particle in the lower slab (``s`` owns pairs with slab ``s + 1``,
+modulo ``S`` when periodic), or within one slab by the lower index.  The
+rows of slab ``s`` then write only to particles in slabs ``s`` and ``s + 1``,
+so all even slabs can be processed at once, then all odd ones.  ``S`` is
+even and at least 4 when periodic (else 1: one slab, processed serially).
+Every particle's forces are added in an order fixed by the list alone, so
+the result is the same bit for bit for any number of threads.
 """
 
 import math
@@ -42,6 +50,49 @@ def _grid(x, r, box, skin):
     size = np.array([ext0 / nc0, ext1 / nc1, max(ext2 / nc2, cs)])
     nc = np.array([nc0, nc1, nc2])
     return periodic, lo, size, nc
+
+
+@njit(cache=True)
+def _slabs(x, r, box, skin):
+    """Number of slabs along x and each particle's slab (see the module docstring)."""
+    periodic = int(box[LATERAL]) == LATERAL_PERIODIC
+    cut = 2.0 * r.max() + skin
+    if periodic:
+        lo, ext = 0.0, box[LX]
+    else:
+        lo, ext = -box[RCYL], 2.0 * box[RCYL]
+    ns = max(1, int(ext / cut))
+    if periodic:
+        ns -= ns % 2
+        if ns < 4:
+            ns = 1
+    width = ext / ns
+    n = x.shape[0]
+    slab = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        q = int(math.floor((x[i, 0] - lo) / width))
+        if periodic:
+            q = q % ns
+        elif q < 0:
+            q = 0
+        elif q >= ns:
+            q = ns - 1
+        slab[i] = q
+    return ns, slab
+
+
+@njit(cache=True, inline="always")
+def _owns(i, j, slab, ns, periodic):
+    """Whether pair (i, j) belongs in the row of i: i's slab is the lower one, or the
+    same slab and i the lower index."""
+    si = slab[i]
+    sj = slab[j]
+    if si == sj:
+        return i < j
+    nxt = si + 1
+    if periodic and nxt == ns:
+        nxt = 0
+    return sj == nxt
 
 
 @njit(cache=True)
@@ -95,8 +146,9 @@ def _within(x, r, i, j, periodic, lx, ly, skin):
 
 
 @njit(cache=True, parallel=True)
-def _scan(x, r, box, skin, cell, start, order, nc, periodic, row_ptr, out_j, fill):
-    """Count (fill=False) or write (fill=True) the partners j > i of every particle i."""
+def _scan(x, r, box, skin, cell, start, order, nc, periodic, slab, ns, row_ptr, out_j, fill):
+    """Count (fill=False) or write (fill=True) the partners of every particle i in
+    the pairs it owns."""
     n = x.shape[0]
     lx = box[LX]
     ly = box[LY]
@@ -113,7 +165,8 @@ def _scan(x, r, box, skin, cell, start, order, nc, periodic, row_ptr, out_j, fil
                     q = (a * nc[1] + b) * nc[2] + c
                     for s in range(start[q], start[q + 1]):
                         j = order[s]
-                        if j > i and _within(x, r, i, j, periodic, lx, ly, skin):
+                        if j != i and _owns(i, j, slab, ns, periodic) and _within(
+                                x, r, i, j, periodic, lx, ly, skin):
                             if fill:
                                 out_j[base + k] = j
                             k += 1
@@ -130,51 +183,53 @@ def _scan(x, r, box, skin, cell, start, order, nc, periodic, row_ptr, out_j, fil
 
 
 @njit(cache=True)
-def build_pairs(x, r, box, skin):
-    """Half neighbour list of all pairs closer than ``r_i + r_j + skin``.
+def _bucket(key, nbucket):
+    """Counting sort of the indices by ``key`` (in ``[0, nbucket)``): the start of each
+    bucket and the indices bucket by bucket, ascending within each."""
+    start = np.zeros(nbucket + 1, dtype=np.int64)
+    for i in range(key.shape[0]):
+        start[key[i] + 1] += 1
+    for q in range(nbucket):
+        start[q + 1] += start[q]
+    members = np.empty(key.shape[0], dtype=np.int64)
+    slot = start[:-1].copy()
+    for i in range(key.shape[0]):
+        members[slot[key[i]]] = i
+        slot[key[i]] += 1
+    return start, members
 
-    Returns ``(pi, pj, row_ptr, col_ptr, col_idx)``: pair members (int64,
-    sorted by key ``i * N + j``), the row pointer of the pairs of each first
-    member, and the transposed index of the pairs of each second member.
+
+@njit(cache=True)
+def build_pairs(x, r, box, skin):
+    """Half neighbour list of all pairs closer than ``r_i + r_j + skin``, in slabs.
+
+    Returns ``(pi, pj, row_ptr, slab_ptr, slab_members)``: pair members
+    (int64; ``pi`` the owner, rows in particle order, each sorted by ``pj``),
+    the row pointer of each owner, and the particles of each slab
+    (``slab_members[slab_ptr[s]:slab_ptr[s + 1]]``, ascending).
     """
     n = x.shape[0]
     periodic, lo, size, nc = _grid(x, r, box, skin)
     cell = _cell_of(x, lo, size, nc, periodic)
+    ns, slab = _slabs(x, r, box, skin)
     ncell = nc[0] * nc[1] * nc[2]
     flat = (cell[:, 0] * nc[1] + cell[:, 1]) * nc[2] + cell[:, 2]
-    start = np.zeros(ncell + 1, dtype=np.int64)
-    for i in range(n):
-        start[flat[i] + 1] += 1
-    for q in range(ncell):
-        start[q + 1] += start[q]
-    order = np.empty(n, dtype=np.int64)
-    slot = start[:-1].copy()
-    for i in range(n):
-        order[slot[flat[i]]] = i
-        slot[flat[i]] += 1
+    start, order = _bucket(flat, ncell)
     row_ptr = np.zeros(n + 1, dtype=np.int64)
     dummy = np.empty(0, dtype=np.int64)
-    counts = _scan(x, r, box, skin, cell, start, order, nc, periodic, row_ptr, dummy, False)
+    counts = _scan(x, r, box, skin, cell, start, order, nc, periodic, slab, ns, row_ptr, dummy,
+                   False)
     for i in range(n):
         row_ptr[i + 1] = row_ptr[i] + counts[i]
     npair = row_ptr[n]
     pj = np.empty(npair, dtype=np.int64)
-    _scan(x, r, box, skin, cell, start, order, nc, periodic, row_ptr, pj, True)
+    _scan(x, r, box, skin, cell, start, order, nc, periodic, slab, ns, row_ptr, pj, True)
     pi = np.empty(npair, dtype=np.int64)
     for i in range(n):
         for k in range(row_ptr[i], row_ptr[i + 1]):
             pi[k] = i
-    col_ptr = np.zeros(n + 1, dtype=np.int64)
-    for k in range(npair):
-        col_ptr[pj[k] + 1] += 1
-    for i in range(n):
-        col_ptr[i + 1] += col_ptr[i]
-    col_idx = np.empty(npair, dtype=np.int64)
-    slot = col_ptr[:-1].copy()
-    for k in range(npair):
-        col_idx[slot[pj[k]]] = k
-        slot[pj[k]] += 1
-    return pi, pj, row_ptr, col_ptr, col_idx
+    slab_ptr, slab_members = _bucket(slab, ns)
+    return pi, pj, row_ptr, slab_ptr, slab_members
 
 
 @njit(cache=True)

@@ -33,7 +33,11 @@ PS_WALLS = 12  # 1.0: pressure solution also at sphere-wall contacts
 SKIN = 13  # Verlet skin [m]
 MAX_SPEED = 14  # blow-up guard: largest particle speed allowed [m/s]
 MAX_OVERLAP = 15  # blow-up guard: largest elastic overlap / radius allowed [-]
-NPAR = 16
+ROTATION = 16  # tangential spring into the new tangent plane: 0 project, 1 project and rescale
+NPAR = 17
+
+ROTATE_PROJECT = 0
+ROTATE_RESCALE = 1
 
 PS_OFF = 0
 PS_DIFFUSION = 1

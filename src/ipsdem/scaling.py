@@ -13,7 +13,7 @@ real time through ``dt_real = dt * (Z / r_min^n) / (Z_real / r_real^n)``.
 
 Adaptive scaling (beyond the paper) sets, every ``check_every`` steps::
 
-    Z = min(Z_I, Z_growth, z_max)
+    Z = min(Z_I, Z_growth, Z_rate, z_max)
 
 over the *strong* contacts (normal force at least the mean, the network that
 carries the load); Z falls to the bound at once but rises by at most the
@@ -27,6 +27,14 @@ factor ``max_change`` per update:
   (interface) keeps the growth of the dissolved overlap per step,
   ``V_ps dt``, below the fraction ``f`` of the elastic overlap ``Fn / k``
   (derived);
+* with ``sample_rate``, ``Z_rate = I_target sqrt(sigma / rho) / (d <rate / Z>)`` holds the
+  inertial number of the whole sample, ``I = rate d sqrt(rho / sigma)`` (the
+  axial strain rate ``rate``, the mean grain diameter ``d``), at the same
+  target.  This sees what the contacts' approach misses: grains that
+  rearrange, slide and collapse into pores.  ``<rate / Z>`` is an
+  exponential mean over ``rate_window`` steps of the strain rate per unit Z
+  (in quasi-static compaction the rate is proportional to Z, so the mean
+  stays right when Z changes; derived);
 * in servo phases, a mean relative stress error above ``stress_tolerance``
   over the last chunk cuts Z by the ratio of tolerance to error (at most
   fivefold, never below 1 % of the other bounds) and stops its rise: the
@@ -45,6 +53,7 @@ import numpy as np
 from ipsdem import params as P
 from ipsdem.config import Config, Phase
 from ipsdem.kinetics import length_exponent, rate_star, time_star
+from ipsdem.observables import height as sample_height
 
 LAW_CODES = {"off": P.PS_OFF, "diffusion": P.PS_DIFFUSION, "interface": P.PS_INTERFACE}
 
@@ -52,7 +61,8 @@ LAW_CODES = {"off": P.PS_OFF, "diffusion": P.PS_DIFFUSION, "interface": P.PS_INT
 class Scaling:
     """Owns ``par[PS_*]`` of a state and the clocks of pressure solution."""
 
-    _SAVED = ("z", "active", "sigma_ref", "time_star", "time_real", "phase_time_star")
+    _SAVED = ("z", "active", "sigma_ref", "time_star", "time_real", "phase_time_star",
+              "rate_per_z", "last_height")
 
     def __init__(self, cfg: Config, derived, state, restore: dict | None = None):
         ps = cfg.pressure_solution
@@ -63,6 +73,7 @@ class Scaling:
         self.c = ps.c if ps.law != "off" else 0.0
         self.exponent = length_exponent(ps.law)
         self.r_min = derived.r_min
+        self.d_mean = 2.0 * derived.r_mean
         self.dt = derived.dt
         self.density = cfg.material.density
         self.kn = cfg.material.normal_stiffness
@@ -84,9 +95,11 @@ class Scaling:
         self.time_star = 0.0
         self.time_real = 0.0
         self.phase_time_star = 0.0
+        self.rate_per_z = float("nan")  # running mean of (axial strain rate) / Z
+        self.last_height = float("nan")
         if restore is not None:  # from a checkpoint; state.par already holds PS_*
             for name in self._SAVED:
-                setattr(self, name, restore[name])
+                setattr(self, name, restore.get(name, getattr(self, name)))
 
     def to_dict(self) -> dict:
         return {name: getattr(self, name) for name in self._SAVED}
@@ -103,6 +116,8 @@ class Scaling:
     def start_phase(self, phase: Phase, wall_stress: float) -> None:
         self.active = phase.pressure_solution
         self.phase_time_star = 0.0
+        self.rate_per_z = float("nan")
+        self.last_height = sample_height(self.state)
         self.sigma_ref = phase.stress if phase.stress is not None else wall_stress
         st = self.state
         if not self.active:
@@ -125,9 +140,22 @@ class Scaling:
         self.phase_time_star += dts
         if self.real is not None:
             self.time_real += step_time * self.model_to_real_time()
+        self._measure_rate(nsteps, step_time)
         if self.adaptive:
             self.z = self.adaptive_update(self.z, self._servo_error())
             self.state.par[P.PS_Z] = self.z
+
+    def _measure_rate(self, nsteps: int, step_time: float) -> None:
+        """Update the running mean of the axial strain rate per unit Z over the chunk."""
+        h = sample_height(self.state)
+        if step_time > 0.0 and math.isfinite(self.last_height) and h > 0.0:
+            sample = (self.last_height - h) / (h * step_time) / self.z
+            if not math.isfinite(self.rate_per_z):
+                self.rate_per_z = sample
+            else:
+                weight = min(1.0, nsteps / self.cfg.adaptive.rate_window)
+                self.rate_per_z += weight * (sample - self.rate_per_z)
+        self.last_height = h
 
     def _servo_error(self) -> float:
         """Mean relative stress error of the servo over the last chunk.
@@ -181,8 +209,11 @@ class Scaling:
         else:
             q = self.c * fn / area
             z_growth = a.max_growth * float(np.min(area)) / (self.c * self.kn * self.dt)
-        z_inertial = a.inertial_number * math.sqrt(self.sigma_ref / self.density) / float(q.mean())
+        speed = a.inertial_number * math.sqrt(self.sigma_ref / self.density)
+        z_inertial = speed / float(q.mean())
         target = min(z_inertial, z_growth)
+        if a.sample_rate and math.isfinite(self.rate_per_z) and self.rate_per_z > 0.0:
+            target = min(target, speed / (self.d_mean * self.rate_per_z))
         if a.z_max is not None:
             target = min(target, a.z_max)
         if a.z_min is not None:

@@ -199,6 +199,8 @@ class Simulation:
         par[P.KN] = mat.normal_stiffness
         par[P.KS] = mat.shear_stiffness or mat.normal_stiffness
         par[P.MU] = mat.friction
+        par[P.ROTATION] = (P.ROTATE_RESCALE if mat.tangential_rotation == "rescale"
+                           else P.ROTATE_PROJECT)
         par[P.KWN] = walls.stiffness
         par[P.KWS] = walls.shear_stiffness or walls.stiffness
         par[P.MUW] = walls.friction
@@ -508,18 +510,20 @@ class Simulation:
             self.checkpoint()
 
 
-def resume(results: str | Path, progress: bool = True) -> Summary:
+def resume(results: str | Path, progress: bool = True, threads: int | None = None) -> Summary:
     """Continue the run whose results file is ``results`` from its checkpoint.
 
     The results file is rebuilt from the checkpoint (time series, cycles and
     the snapshots taken up to it), then the run goes on exactly as if it had
-    never stopped.
+    never stopped (on any number of ``threads``: the results are the same).
     """
     from ipsdem.config import loads_config
     from ipsdem.io.checkpoint import read_checkpoint
 
     ck = read_checkpoint(checkpoint_path(results))
     cfg = loads_config(ck.config)
+    if threads is not None:
+        cfg = cfg.model_copy(update={"run": cfg.run.model_copy(update={"threads": threads})})
     sim = Simulation(cfg, checkpoint=ck)
     if sim.progress.phase >= len(cfg.phase):
         raise ConfigError(f"the run of {results} is already complete; nothing to resume")

@@ -14,8 +14,22 @@ def minimum_image(d: float, length: float) -> float:
 
 
 @njit(cache=True, inline="always")
+def wrapped_image(d: float, length: float) -> float:
+    """Shortest periodic separation of two positions that both lie in ``[0, L)``, so that
+    ``|d| < L``: ``d -+ L`` beyond ``+-L/2`` (derived; equals :func:`minimum_image` there,
+    without its division and floor)."""
+    if d > 0.5 * length:
+        return d - length
+    if d < -0.5 * length:
+        return d + length
+    return d
+
+
+@njit(cache=True, inline="always")
 def wrap(x: float, length: float) -> float:
     """Position folded into ``[0, L)`` (derived)."""
+    if 0.0 <= x < length:  # nearly always: a particle moves little in one step
+        return x
     y = x - length * math.floor(x / length)
     if y >= length:  # round-off when x is a tiny negative number
         y -= length
@@ -32,3 +46,4 @@ def top_area(box) -> float:
 def sample_volume(box) -> float:
     """Volume bounded by the walls (and the periodic box): area times wall gap (physics.md section 4)."""
     return float(box[AREA] * (box[ZTOP] - box[ZBOT]))
+

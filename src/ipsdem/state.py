@@ -31,7 +31,7 @@ from ipsdem.params import (
 
 
 #: particles from which the arrays are re-sorted in cell order at every rebuild
-SORT_MIN_PARTICLES = 8000
+SORT_MIN_PARTICLES = 1000
 
 #: the per-particle arrays, permuted together when the particles are re-sorted
 PER_PARTICLE = ("x", "v", "w", "f", "t", "r", "m", "inv_m", "inv_i", "ws", "wd", "wfn",
@@ -75,13 +75,11 @@ class State:
     pi: np.ndarray = None
     pj: np.ndarray = None
     row_ptr: np.ndarray = None
-    col_ptr: np.ndarray = None
-    col_idx: np.ndarray = None
+    slab_ptr: np.ndarray = None
+    slab_members: np.ndarray = None
     hs: np.ndarray = None
     hd: np.ndarray = None
     pF: np.ndarray = None
-    pC: np.ndarray = None
-    pl: np.ndarray = None
     pfn: np.ndarray = None
     parea: np.ndarray = None
     # wall-contact history, one slot per wall
@@ -181,41 +179,46 @@ class State:
             old = (keys[order], self.hs[order] * sign[order, None], self.hd[order])
         if self.n >= SORT_MIN_PARTICLES:
             self._reorder()
-        pi, pj, row_ptr, col_ptr, col_idx = build_pairs(self.x, self.r, self.box, self.par[SKIN])
+        pi, pj, row_ptr, slab_ptr, slab_members = build_pairs(self.x, self.r, self.box,
+                                                              self.par[SKIN])
         if carry and self.pi is not None:
             hs, hd = carry_history(*old, pi, pj, self.ids, self.n)
         else:
             hs = np.zeros((len(pi), 3))
             hd = np.zeros(len(pi))
         self.pi, self.pj = pi, pj
-        self.row_ptr, self.col_ptr, self.col_idx = row_ptr, col_ptr, col_idx
+        self.row_ptr, self.slab_ptr, self.slab_members = row_ptr, slab_ptr, slab_members
         self.hs, self.hd = hs, hd
         npair = len(pi)
         self.pF = np.zeros((npair, 3))
-        self.pC = np.zeros((npair, 3))
-        self.pl = np.zeros((npair, 2))
         self.pfn = np.zeros(npair)
         self.parea = np.zeros(npair)
         self.disp = np.zeros((self.n, 3))
         self.rebuilds += 1
+        self.info[engine.INFO_REBUILD] = 0.0
 
     def evaluate(self) -> None:
         """Forces, torques and wall stresses of the current state.
 
-        Nothing advances: tangential springs are only rotated into the current
-        tangent plane and capped by the slider, as the next step would do.
+        Nothing advances and no history is written: the forces use the
+        tangential springs rotated into the current tangent plane and capped
+        by the slider, as the next step would.
         """
+        self.rebuild_if_due()
         self._kernel(0, True)
 
+    def rebuild_if_due(self) -> None:
+        """Rebuild the list if the last step moved a particle more than half the skin."""
+        if self.info[engine.INFO_REBUILD]:
+            self.rebuild()
+
     def _kernel(self, nsteps: int, evaluate: bool = False) -> int:
-        loop, scatter = engine.kernel(self.n)
-        return loop(
+        return engine.kernel(self.n)(
             nsteps, self.x, self.v, self.w, self.f, self.t, self.disp,
             self.r, self.m, self.inv_m, self.inv_i,
-            self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_idx,
-            self.hs, self.hd, self.pF, self.pC, self.pl, self.pfn, self.parea,
+            self.pj, self.row_ptr, self.slab_ptr, self.slab_members,
+            self.hs, self.hd, self.pF, self.pfn, self.parea,
             self.ws, self.wd, self.wfn, self.par, self.box, self.guard, self.info, evaluate,
-            scatter,
         )
 
     def advance(self, nsteps: int) -> None:
@@ -227,7 +230,7 @@ class State:
         done = 0
         info = self.info
         while done < nsteps:
-            info[engine.INFO_REBUILD] = 0.0
+            self.rebuild_if_due()
             k = self._kernel(nsteps - done)
             done += k
             self.step += k
@@ -247,5 +250,5 @@ class State:
                     step=self.step,
                     particle=int(self.ids[p]),
                 )
-            if info[engine.INFO_REBUILD]:
-                self.rebuild()
+            # a due rebuild waits for the next call, so that the pair outputs of the
+            # last step stay readable until then

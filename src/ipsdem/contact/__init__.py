@@ -5,13 +5,14 @@ Each kernel is a small pure function of scalars; the pair and wall loops in
 tangential spring and slider -> pressure-solution rate.
 """
 
-from ipsdem.contact.area import lens_radius_sq, plane_radius_sq
+from ipsdem.contact.area import lens_radius_sq, lens_radius_sq_from_branch, plane_radius_sq
 from ipsdem.contact.normal import linear_normal_force
 from ipsdem.contact.pressure_solution import pressure_solution_rate
 from ipsdem.contact.tangential import tangential_spring
 
 __all__ = [
     "lens_radius_sq",
+    "lens_radius_sq_from_branch",
     "plane_radius_sq",
     "linear_normal_force",
     "pressure_solution_rate",

@@ -20,6 +20,20 @@ def lens_radius_sq(d: float, r1: float, r2: float) -> float:
 
 
 @njit(cache=True, inline="always")
+def lens_radius_sq_from_branch(r1: float, l1: float) -> float:
+    """Squared radius of the intersection circle from sphere 1's branch length.
+
+    ``a^2 = r1^2 - l1^2``, ``l1 = (d^2 + r1^2 - r2^2) / (2 d)`` the distance from
+    centre 1 to the plane of the circle (derived; the same as
+    :func:`lens_radius_sq`, without its division).
+    """
+    a2 = r1 * r1 - l1 * l1
+    if a2 > 0.0:
+        return a2
+    return 0.0
+
+
+@njit(cache=True, inline="always")
 def plane_radius_sq(r: float, h: float) -> float:
     """Squared radius of the circle where a plane cuts a sphere.
 

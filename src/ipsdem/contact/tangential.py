@@ -4,14 +4,21 @@ import math
 
 from numba import njit
 
+#: relative squared normal part of ``s`` below which projecting changes ``|s|`` by less
+#: than half an ulp (``1 - sqrt(1 - e)`` ~ ``e / 2`` < 2**-53 for ``e`` < 1e-16)
+ROUNDOFF = 1e-16
+
 
 @njit(cache=True, inline="always")
-def tangential_spring(s0, s1, s2, nx, ny, nz, vt0, vt1, vt2, dt, ks, fmax):
+def tangential_spring(s0, s1, s2, nx, ny, nz, vt0, vt1, vt2, dt, ks, fmax, rescale):
     """Advance a contact's tangential spring by one step and return its force.
 
     ``s`` is the stored tangential displacement of the contact.  It is first
-    rotated into the current tangent plane (projected, then rescaled to keep
-    its length), then incremented by ``vt * dt``; the force is
+    rotated into the current tangent plane: projected onto it (as LAMMPS's
+    ``gran/hooke/history``, which the paper used; this shortens ``s`` by a
+    factor ``cos(theta)`` for a rotation ``theta`` of the normal in one step,
+    second order in ``dt``), and with ``rescale`` then stretched back to its
+    old length; then it is incremented by ``vt * dt``; the force is
     ``Ft = -ks * s`` capped by the slider ``|Ft| <= fmax = mu * Fn``, and on
     sliding ``s`` is reset to ``-Ft / ks`` (paper section 3.1, physics.md
     section 1).
@@ -19,16 +26,18 @@ def tangential_spring(s0, s1, s2, nx, ny, nz, vt0, vt1, vt2, dt, ks, fmax):
     Returns ``(s0, s1, s2, f0, f1, f2)``: the new displacement and the force.
     """
     sn = s0 * nx + s1 * ny + s2 * nz
-    old2 = s0 * s0 + s1 * s1 + s2 * s2
     p0 = s0 - sn * nx
     p1 = s1 - sn * ny
     p2 = s2 - sn * nz
-    new2 = p0 * p0 + p1 * p1 + p2 * p2
-    if new2 > 0.0:
-        scale = math.sqrt(old2 / new2)
-        p0 *= scale
-        p1 *= scale
-        p2 *= scale
+    if rescale:
+        old2 = s0 * s0 + s1 * s1 + s2 * s2
+        new2 = p0 * p0 + p1 * p1 + p2 * p2
+        # below ROUNDOFF the projection shortens s by less than half an ulp: no rescale
+        if new2 > 0.0 and sn * sn > ROUNDOFF * old2:
+            scale = math.sqrt(old2 / new2)
+            p0 *= scale
+            p1 *= scale
+            p2 *= scale
     p0 += vt0 * dt
     p1 += vt1 * dt
     p2 += vt2 * dt
@@ -42,9 +51,9 @@ def tangential_spring(s0, s1, s2, nx, ny, nz, vt0, vt1, vt2, dt, ks, fmax):
             f0 *= ratio
             f1 *= ratio
             f2 *= ratio
-            p0 = -f0 / ks
-            p1 = -f1 / ks
-            p2 = -f2 / ks
+            p0 *= ratio  # -Ft / ks
+            p1 *= ratio
+            p2 *= ratio
         else:
             f0 = 0.0
             f1 = 0.0
