@@ -240,9 +240,8 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
                     info[INFO_REBUILD] = 1.0
                     info[INFO_DRIFTED] = 1.0
                     return step
-        last = evaluate or step == nsteps - 1
         # the last step of a call leaves every pair's force, normal force and area
-        record = last
+        last = evaluate or step == nsteps - 1
         ztop = box[ZTOP]
         vtop = box[VTOP]
         # pair pass: slabs of one colour write disjoint particles
@@ -287,7 +286,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
                             hs[k, 1] = s1
                             hs[k, 2] = s2
                             hd[k] = dl
-                        if record:
+                        if last:
                             pF[k, 0] = F0
                             pF[k, 1] = F1
                             pF[k, 2] = F2
