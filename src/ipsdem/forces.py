@@ -38,8 +38,8 @@ def pair_force(d0, d1, d2, ri, rj, vi0, vi1, vi2, vj0, vj1, vj2, wi0, wi1, wi2, 
     ``s`` is the contact's tangential displacement and ``delta`` its dissolved
     overlap (its history); ``dt`` the step over which the history advances
     (0 to evaluate without advancing), ``rescale`` how the spring is rotated
-    (see :func:`ipsdem.contact.tangential_spring`).  Returns 15 values: ``touch`` (1.0 if
-    the spheres intersect, else 0.0 and everything else 0: the history is
+    (see :func:`ipsdem.contact.tangential_spring`).  Returns 15 values:
+    ``touch`` (1.0 if the spheres intersect, else 0.0 and everything else 0: the history is
     lost when the contact is, paper section 3.1), ``Fn``, the force on ``i``
     ``F`` (3), ``n x Ft`` (3), the branch lengths ``l_i``, ``l_j``, the contact
     area ``A``, the new ``s`` (3) and the new ``delta``.
@@ -67,7 +67,8 @@ def pair_force(d0, d1, d2, ri, rj, vi0, vi1, vi2, vj0, vj1, vj2, wi0, wi1, wi2, 
     vc2 = vi2 - vj2 - (wr0 * ny - wr1 * nx)
     vn = vc0 * nx + vc1 * ny + vc2 * nz
     s0, s1, s2, t0, t1, t2 = tangential_spring(
-        s0, s1, s2, nx, ny, nz, vc0 - vn * nx, vc1 - vn * ny, vc2 - vn * nz, dt, ks, mu * fn, rescale)
+        s0, s1, s2, nx, ny, nz, vc0 - vn * nx, vc1 - vn * ny, vc2 - vn * nz, dt, ks, mu * fn,
+        rescale)
     area = math.pi * lens_radius_sq_from_branch(ri, li)
     if law != 0:
         delta += pressure_solution_rate(law, c, z, fn, area) * dt
@@ -98,7 +99,8 @@ def wall_force(h, nx, ny, nz, r, v0, v1, v2, w0, w1, w2, vwall_z, s0, s1, s2, de
     vc2 = v2 - h * (w0 * ny - w1 * nx) - vwall_z
     vn = vc0 * nx + vc1 * ny + vc2 * nz
     s0, s1, s2, t0, t1, t2 = tangential_spring(
-        s0, s1, s2, nx, ny, nz, vc0 - vn * nx, vc1 - vn * ny, vc2 - vn * nz, dt, ks, mu * fn, rescale)
+        s0, s1, s2, nx, ny, nz, vc0 - vn * nx, vc1 - vn * ny, vc2 - vn * nz, dt, ks, mu * fn,
+        rescale)
     if law != 0:
         area = math.pi * plane_radius_sq(r, h)
         delta += pressure_solution_rate(law, c, z, fn, area) * dt

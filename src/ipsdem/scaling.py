@@ -140,7 +140,8 @@ class Scaling:
         self.phase_time_star += dts
         if self.real is not None:
             self.time_real += step_time * self.model_to_real_time()
-        self._measure_rate(nsteps, step_time)
+        if self.adaptive and self.cfg.adaptive.sample_rate:
+            self._measure_rate(nsteps, step_time)
         if self.adaptive:
             self.z = self.adaptive_update(self.z, self._servo_error())
             self.state.par[P.PS_Z] = self.z

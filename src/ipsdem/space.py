@@ -46,4 +46,3 @@ def top_area(box) -> float:
 def sample_volume(box) -> float:
     """Volume bounded by the walls (and the periodic box): area times wall gap (physics.md section 4)."""
     return float(box[AREA] * (box[ZTOP] - box[ZBOT]))
-
