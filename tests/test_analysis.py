@@ -34,6 +34,7 @@ from ipsdem.analysis import (
     strain_rate_vs_porosity,
     stress_exponent,
     stress_pdfs,
+    window_rate,
 )
 from ipsdem.io.results import Results
 from ipsdem.kinetics import z_from_material
@@ -385,3 +386,29 @@ def test_through_a_results_file(tmp_path, rng):
     assert rate_at_porosity(res, 0.30, "star") == pytest.approx(exact_rate(0.30) / 2, rel=5e-3)
     pdfs = stress_pdfs(res, targets=(0.35, 0.30))
     assert pdfs[0.35].values.mean() == pytest.approx(1.0)
+
+
+def test_window_rate_is_the_secant_and_counts_a_collapse_by_its_strain():
+    phi0 = 0.38
+    t = np.linspace(0.0, 10.0, 2001)
+    # steady creep at 1e-3 per unit time, plus a collapse of 4e-3 strain at t = 3 (in one sample)
+    e = 1e-3 * t + 4e-3 * (t >= 3.0)
+    phi = 1.0 - (1.0 - phi0) / (1.0 - e)
+    ts = {"porosity": phi, "axial_strain": e, "time_star": t}
+    end = float(phi[-1]) + 1e-9
+    # from the first sample: all the strain over all the time (the last sample is just past end)
+    assert window_rate(ts, end) == pytest.approx(e[-1] / t[-1], rel=1e-6)
+    # between two levels crossed in steady creep on either side of the collapse
+    e_a, e_b = 1e-3 * 2.0, 1e-3 * 8.0 + 4e-3
+    lv = [1.0 - (1.0 - phi0) / (1.0 - x) for x in (e_a, e_b)]
+    assert window_rate(ts, lv[1], start=lv[0]) == pytest.approx((e_b - e_a) / 6.0, rel=1e-6)
+    # the slope of a straight-line fit over the same window is not that mean
+    sel = (t >= 2.0) & (t <= 8.0)
+    slope = np.polyfit(t[sel], e[sel], 1)[0]
+    assert abs(slope / ((e_b - e_a) / 6.0) - 1.0) > 0.05
+    with pytest.raises(ValueError, match="end porosity"):
+        window_rate(ts, 0.1)
+    with pytest.raises(ValueError, match="start porosity"):
+        window_rate(ts, lv[1], start=0.5)
+    with pytest.raises(ValueError, match="must be below"):
+        window_rate(ts, lv[0], start=lv[1])

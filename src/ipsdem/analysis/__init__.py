@@ -22,6 +22,7 @@ from ipsdem.analysis.rates import (
     smooth_log,
     strain_from_porosity,
     strain_rate_vs_porosity,
+    window_rate,
 )
 from ipsdem.analysis.simple_cubic import (
     lattice_porosity,
@@ -60,6 +61,7 @@ __all__ = [
     "smooth_log",
     "strain_from_porosity",
     "strain_rate_vs_porosity",
+    "window_rate",
     # fits
     "FIT_POROSITY",
     "FRICTION_POROSITIES",

@@ -267,6 +267,45 @@ def rate_curve(source, units: str = "model", *, bins=None, window: int | None = 
                                    t[mask], bins=bins, window=window, polyorder=polyorder)
 
 
+def window_rate(source, end: float, start: float | None = None, units: str = "star",
+                phase=None) -> float:
+    """Mean strain rate over a porosity window: ``(e_end - e_start) / (t_end - t_start)``.
+
+    ``start``/``end`` are the first crossings (as in the module docstring) of the
+    porosity levels ``start`` (``None``: the first sample) and ``end``; the
+    clock is that of ``units`` (see :func:`rate_curve`).  This secant is the
+    time average of the rate over the window (derived).  It is the measure to
+    compare runs by when compaction goes by grain-scale collapses: a collapse
+    adds its strain in a short time, and the secant counts it by that strain,
+    while the slope of a fit over the window depends on where in it the
+    collapse falls.  Raises ValueError when the run does not reach ``end``.
+    """
+    ts = timeseries_of(source)
+    mask = select_samples(source, phase)
+    phi = np.asarray(ts["porosity"], dtype=float)[mask]
+    e = np.asarray(ts["axial_strain"], dtype=float)[mask]
+    t = _clock(ts, units)[mask]
+    ok = np.isfinite(phi) & np.isfinite(e) & np.isfinite(t)
+    phi, e, t = phi[ok], e[ok], t[ok]
+    if phi.size < 2:
+        raise ValueError("need at least two finite samples")
+    low = float(phi.min())
+    if start is not None and not phi[0] > start >= low:
+        raise ValueError(f"start porosity {start} is not crossed: the run goes from "
+                         f"{phi[0]:.6g} down to {low:.6g}")
+    if not (phi[0] > end >= low):
+        raise ValueError(f"end porosity {end} is not crossed: the run goes from "
+                         f"{phi[0]:.6g} down to {low:.6g}")
+    if start is None:
+        t0, e0 = t[0], e[0]
+    else:
+        if not end < start:
+            raise ValueError(f"end porosity {end} must be below start {start}")
+        t0, e0 = (float(v[0]) for v in _crossings(phi, (t, e), np.array([start])))
+    t1, e1 = (float(v[0]) for v in _crossings(phi, (t, e), np.array([end])))
+    return (e1 - e0) / (t1 - t0)
+
+
 def interp_log_rate(curve_porosity, curve_rate, porosities):
     """``exp`` of ``log(rate)`` interpolated linearly in porosity; NaN outside the curve.
 

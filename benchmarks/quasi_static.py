@@ -1,0 +1,271 @@
+"""Is adaptive Z quasi-static?  rate* at a target inertial number against a tenth of it.
+
+    python benchmarks/quasi_static.py -o DIR [--seeds 0,1,2,3] [--levels 0.38,0.35,0.32]
+                                      [--window 0.005] [--inertial-number 1e-4] [--ratio 10]
+                                      [--fixed-z Z] [--workers 2] [--make CONFIG]
+                                      [--sample-every 200] [--analyse-only]
+
+For each seed, a set-B sample is made (``time_to_solution/make_B.toml`` with
+``[run] seed``: 4,500 spheres of radius 0.5, periodic, friction 0.6, 1 MPa;
+``--make`` for another sample: creep runs take its domain, material and the
+stress of its last phase) and crept with adaptive Z at ``--inertial-number`` from the start of creep
+down to each porosity level in turn.  From the state at each level, windows
+of ``--window`` porosity are run at that target and at ``target / --ratio``
+(and, with ``--fixed-z``, at that fixed model Z).  Each window's rate* is
+the mean over the window (``ipsdem.analysis.window_rate``, strain over t*
+between the level and the window's end).
+
+The table gives, for each level, every seed's rate* at both settings and
+their ratio, then the mean ratio with its standard deviation and standard
+error over the seeds, and the spread of rate* between seeds at each setting
+(its coefficient of variation).  Compaction goes by grain-scale collapses,
+so a single window's rate* is noisy: a difference between settings means
+something only against the spread between seeds.  The steps each window
+took give the cost of each setting.
+
+Every stage is an ``ipsdem run`` config written under ``DIR/seed<k>/``, run
+as one task on a dask local cluster of ``--workers`` processes (one thread
+each) with the stages of a seed in order; a re-run skips complete stages and
+resumes interrupted ones, so the study can be stopped and continued.  With
+``--analyse-only`` nothing runs and the table is made from what is there.
+The table is also written to ``DIR/quasi_static.json``.
+
+Cost on this workplace's 2-core machine (two workers): making a sample and
+creeping it to 38 % take about 6 minutes per seed; a 0.5 % window at I =
+1e-5 takes 100,000-300,000 steps (2-5 minutes), at I = 1e-4 a tenth of that.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import tomli_w
+
+HERE = Path(__file__).resolve().parent
+MAKE_B = HERE / "time_to_solution" / "make_B.toml"
+
+
+def make_config(base: dict, seed: int) -> dict:
+    cfg = json.loads(json.dumps(base))
+    cfg.setdefault("run", {})["seed"] = int(seed)
+    return cfg
+
+
+def creep_config(base: dict, source: Path, until: float, inertial_number: float | None,
+                 fixed_z: float | None = None, sample_every: int = 200) -> dict:
+    """Creep from ``source``'s final state down to porosity ``until`` at the stress of the
+    sample's last phase, with its domain and material."""
+    ps = {"z": 1e-13 if fixed_z is None else float(fixed_z)}
+    if fixed_z is None:
+        ps["scaling"] = "adaptive"
+        ps["adaptive"] = {"inertial_number": float(inertial_number)}
+    domain = {k: v for k, v in base.get("domain", {}).items() if k == "lateral"}
+    return {
+        "sample": {"source": "checkpoint", "path": str(source)},
+        "domain": domain,
+        "material": base.get("material", {}),
+        "pressure_solution": ps,
+        "phase": [{"name": "creep", "kind": "hold", "stress": base["phase"][-1]["stress"],
+                   "pressure_solution": True,
+                   "until": {"porosity": float(until), "steps": 50_000_000}}],
+        "output": {"sample_every": int(sample_every), "checkpoint_minutes": 5},
+    }
+
+
+def _tag(x: float) -> str:
+    return f"{x:.0e}".replace("+", "")
+
+
+def settings(args) -> list[tuple[str, float | None, float | None]]:
+    """(label, inertial number, fixed Z) of each window setting; the first is the target."""
+    out = [(f"I{_tag(args.inertial_number)}", args.inertial_number, None),
+           (f"I{_tag(args.inertial_number / args.ratio)}", args.inertial_number / args.ratio,
+            None)]
+    if args.fixed_z is not None:
+        out.append((f"Z{_tag(args.fixed_z)}", None, args.fixed_z))
+    return out
+
+
+def stages(seed: int, args) -> list[tuple[str, dict, list[str]]]:
+    """(name, config, names it waits for) of every run of one seed, in order."""
+    d = args.out / f"seed{seed}"
+    base = tomllib.loads(args.make.read_text())
+    out = [("make", make_config(base, seed), [])]
+    before = "make"
+    for level in args.levels:
+        to = f"to{level:.4f}"
+        out.append((to, creep_config(base, d / f"{before}.h5", level, args.inertial_number,
+                                     sample_every=1000), [before]))
+        for label, inertial, z in settings(args):
+            out.append((f"w{level:.4f}_{label}",
+                        creep_config(base, d / f"{to}.h5", level - args.window, inertial, z,
+                                     sample_every=args.sample_every), [to]))
+        before = to
+    return out
+
+
+def _stage(name: str, toml_text: str, results: str, *after: dict) -> dict:
+    from ipsdem.sweep import run_case
+
+    failed = [a["name"] for a in after if a.get("status") != "complete"]
+    if failed:
+        return {"name": name, "status": "failed", "error": f"waits for failed {failed}"}
+    return run_case(name, toml_text, results)
+
+
+def run_study(args) -> None:
+    from distributed import Client
+    from tqdm import tqdm
+
+    from ipsdem.sweep import local_cluster
+
+    with local_cluster(args.workers) as cluster, Client(cluster) as client:
+        futures = {}
+        for seed in args.seeds:
+            d = args.out / f"seed{seed}"
+            d.mkdir(parents=True, exist_ok=True)
+            for name, cfg, after in stages(seed, args):
+                text = tomli_w.dumps(cfg)
+                (d / f"{name}.toml").write_text(text)
+                futures[(seed, name)] = client.submit(
+                    _stage, f"seed{seed}/{name}", text, str(d / f"{name}.h5"),
+                    *[futures[(seed, a)] for a in after], key=f"seed{seed}-{name}", pure=False)
+        from distributed import as_completed
+
+        with tqdm(total=len(futures), desc="stages", unit="run") as bar:
+            for fut in as_completed(list(futures.values())):
+                out = fut.result()
+                bar.update(1)
+                if out.get("status") != "complete":
+                    tqdm.write(f"{out['name']}: {out.get('error')}")
+
+
+def window(path: Path, level: float, width: float) -> dict | None:
+    """rate*, steps and median Z of one window run; None when it is not there or not done."""
+    from ipsdem import read_results
+    from ipsdem.analysis import window_rate
+
+    if not path.exists():
+        return None
+    try:
+        res = read_results(path)
+        ts = res.timeseries
+        rate = window_rate(res, level - width, units="star")
+    except (OSError, KeyError, ValueError):
+        return None
+    steps = float(ts["step"][-1] - ts["step"][0])
+    return {"rate_star": rate, "steps": steps, "z_median": float(np.median(ts["z_model"]))}
+
+
+def analyse(args) -> dict:
+    labels = [s[0] for s in settings(args)]
+    table = {"levels": {}, "settings": labels, "window": args.window, "seeds": args.seeds}
+    for level in args.levels:
+        rows = {}
+        for seed in args.seeds:
+            d = args.out / f"seed{seed}"
+            rows[seed] = {lab: window(d / f"w{level:.4f}_{lab}.h5", level, args.window)
+                          for lab in labels}
+        table["levels"][f"{level:.4f}"] = rows
+    return table
+
+
+def _stats(values) -> tuple[float, float, float, int]:
+    v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=float)
+    if v.size == 0:
+        return math.nan, math.nan, math.nan, 0
+    sd = float(v.std(ddof=1)) if v.size > 1 else math.nan
+    return float(v.mean()), sd, sd / math.sqrt(v.size) if v.size > 1 else math.nan, v.size
+
+
+def print_table(table: dict) -> None:
+    labels = table["settings"]
+    ref, other = labels[0], labels[1:]
+    print(f"rate* over {100 * table['window']:.2f} % porosity windows from each level "
+          f"(secant of strain against t*); ratio = {ref} / each other setting")
+    for level, rows in table["levels"].items():
+        lv = 100 * float(level)
+        print(f"\nlevel {lv:.2f} %  ->  {lv - 100 * table['window']:.2f} %")
+        head = "  seed  " + "".join(f"{lab:>14s}" for lab in labels)
+        head += "".join(f"{'ratio ' + lab:>16s}" for lab in other)
+        head += "".join(f"{'steps ' + lab:>16s}" for lab in labels)
+        print(head)
+        ratios = {lab: [] for lab in other}
+        rates = {lab: [] for lab in labels}
+        steps = {lab: [] for lab in labels}
+        for seed, row in rows.items():
+            line = f"  {seed:>4}  "
+            for lab in labels:
+                w = row[lab]
+                line += f"{w['rate_star']:14.4g}" if w else f"{'-':>14s}"
+                if w:
+                    rates[lab].append(w["rate_star"])
+                    steps[lab].append(w["steps"])
+            for lab in other:
+                if row[ref] and row[lab]:
+                    r = row[ref]["rate_star"] / row[lab]["rate_star"]
+                    ratios[lab].append(r)
+                    line += f"{r:16.3f}"
+                else:
+                    line += f"{'-':>16s}"
+            for lab in labels:
+                line += f"{row[lab]['steps']:16.0f}" if row[lab] else f"{'-':>16s}"
+            print(line)
+        for lab in other:
+            m, sd, se, n = _stats(ratios[lab])
+            print(f"  ratio {ref} / {lab}: mean {m:.3f}, sd {sd:.3f}, s.e. {se:.3f} ({n} seeds)")
+        for lab in labels:
+            m, sd, se, n = _stats(rates[lab])
+            ms, _, _, _ = _stats(steps[lab])
+            cv = sd / m if n > 1 else math.nan
+            print(f"  {lab}: mean rate* {m:.4g}, spread between seeds (cv) {100 * cv:.1f} %, "
+                  f"s.e. of the mean {100 * se / m if n > 1 else math.nan:.1f} %, "
+                  f"mean steps {ms:.0f} ({n} seeds)")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("-o", "--out", type=Path, required=True, help="study directory")
+    ap.add_argument("--seeds", default="0,1,2,3", help="comma-separated sample seeds")
+    ap.add_argument("--levels", default="0.38,0.35,0.32",
+                    help="porosity levels at which windows start, falling")
+    ap.add_argument("--window", type=float, default=0.005, help="window width in porosity")
+    ap.add_argument("--inertial-number", type=float, default=1e-4, help="the target I")
+    ap.add_argument("--ratio", type=float, default=10.0, help="the other setting is I / ratio")
+    ap.add_argument("--fixed-z", type=float, default=None, help="also a fixed-Z window")
+    ap.add_argument("--make", type=Path, default=MAKE_B,
+                    help="the sample's config (its last phase's stress is the creep stress)")
+    ap.add_argument("--sample-every", type=int, default=200, help="window runs' sampling")
+    ap.add_argument("--workers", type=int, default=2, help="processes, one thread each")
+    ap.add_argument("--analyse-only", action="store_true", help="run nothing")
+    args = ap.parse_args(argv)
+    args.out = args.out.resolve()
+    args.seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    args.levels = sorted((float(x) for x in args.levels.split(",") if x.strip()), reverse=True)
+    for name, value, ok, allowed in (
+            ("--window", args.window, 0 < args.window < 0.1, "0 < window < 0.1"),
+            ("--inertial-number", args.inertial_number, 0 < args.inertial_number < 1,
+             "0 < I < 1"),
+            ("--ratio", args.ratio, args.ratio > 1, "> 1"),
+            ("--workers", args.workers, args.workers >= 1, ">= 1")):
+        if not ok:
+            ap.error(f"{name} = {value}: allowed {allowed}")
+    if not all(0 < lv < 0.5 for lv in args.levels) or not args.levels:
+        ap.error(f"--levels = {args.levels}: allowed porosities between 0 and 0.5")
+    if not args.analyse_only:
+        run_study(args)
+    table = analyse(args)
+    print_table(table)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "quasi_static.json").write_text(json.dumps(table, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,97 @@
+"""The quasi-static study of benchmarks/quasi_static.py, end to end on a small sample."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from ipsdem.config import loads_config
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = """
+[sample]
+source = "random"
+count = 300
+radius = { distribution = "constant", value = 0.5 }
+solid_fraction = 0.3
+[domain]
+lateral = "periodic"
+size = [5.0, 5.0]
+bottom = 0.0
+[material]
+friction = 0.6
+[[phase]]
+name = "settle"
+kind = "settle"
+until = { steps = 40000 }
+[[phase]]
+name = "load"
+kind = "load"
+stress = 1.0e6
+damping = 0.1
+until = { settled = 1e-4, steps = 40000 }
+[output]
+sample_every = 1000
+"""
+
+
+@pytest.fixture(scope="module")
+def study():
+    spec = importlib.util.spec_from_file_location("quasi_static",
+                                                  ROOT / "benchmarks" / "quasi_static.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_every_stage_is_a_valid_config_chained_to_the_one_before(study, tmp_path):
+    make = tmp_path / "make.toml"
+    make.write_text(SMALL)
+    args = study.argparse.Namespace(out=tmp_path, make=make, levels=[0.43, 0.41], window=0.003,
+                                    inertial_number=1e-4, ratio=10.0, fixed_z=2e-14,
+                                    sample_every=100)
+    stages = study.stages(7, args)
+    names = [s[0] for s in stages]
+    assert names == ["make", "to0.4300", "w0.4300_I1e-04", "w0.4300_I1e-05", "w0.4300_Z2e-14",
+                     "to0.4100", "w0.4100_I1e-04", "w0.4100_I1e-05", "w0.4100_Z2e-14"]
+    for name, cfg, after in stages:
+        c = loads_config(study.tomli_w.dumps(cfg))
+        if name == "make":
+            assert c.run.seed == 7 and after == []
+            continue
+        assert Path(c.sample.path).name == f"{after[0]}.h5"
+        assert c.phase[-1].stress == 1.0e6 and c.material.friction == 0.6
+    window = loads_config(study.tomli_w.dumps(stages[3][1]))
+    assert window.pressure_solution.adaptive.inertial_number == pytest.approx(1e-5)
+    assert window.phase[0].until.porosity == pytest.approx(0.427)
+    fixed = loads_config(study.tomli_w.dumps(stages[4][1]))
+    assert fixed.pressure_solution.scaling == "fixed" and fixed.pressure_solution.z == 2e-14
+
+
+def test_bad_arguments_name_the_option(study, capsys):
+    with pytest.raises(SystemExit):
+        study.main(["-o", "x", "--ratio", "0.5"])
+    assert "--ratio = 0.5" in capsys.readouterr().err
+
+
+def test_small_study_runs_resumes_and_tabulates(study, tmp_path, capsys):
+    make = tmp_path / "make.toml"
+    make.write_text(SMALL)
+    argv = ["-o", str(tmp_path / "out"), "--make", str(make), "--seeds", "1", "--levels", "0.43",
+            "--window", "0.002", "--workers", "1"]
+    assert study.main(argv) == 0
+    table = json.loads((tmp_path / "out" / "quasi_static.json").read_text())
+    row = table["levels"]["0.4300"]["1"]
+    for label in ("I1e-04", "I1e-05"):
+        assert row[label]["rate_star"] > 0 and row[label]["steps"] > 0
+    # a tenth of the inertial number: about a tenth of Z, many more steps
+    assert row["I1e-05"]["steps"] > 3 * row["I1e-04"]["steps"]
+    assert row["I1e-05"]["z_median"] < 0.3 * row["I1e-04"]["z_median"]
+    out = capsys.readouterr().out
+    assert "ratio I1e-04 / I1e-05" in out
+    # a second run skips every complete stage and gives the same table
+    mtime = (tmp_path / "out" / "seed1" / "make.h5").stat().st_mtime
+    assert study.main(argv) == 0
+    assert (tmp_path / "out" / "seed1" / "make.h5").stat().st_mtime == mtime
+    assert json.loads((tmp_path / "out" / "quasi_static.json").read_text()) == table
