@@ -184,9 +184,19 @@ def _stats(values) -> tuple[float, float, float, int]:
     return float(v.mean()), sd, sd / math.sqrt(v.size) if v.size > 1 else math.nan, v.size
 
 
+def _geometric(ratios) -> str:
+    """Geometric mean of ratios with its standard error as a factor (from the logs)."""
+    v = np.log([x for x in ratios if x is not None and x > 0])
+    if v.size < 2:
+        return "geometric mean n/a"
+    se = float(v.std(ddof=1)) / math.sqrt(v.size)
+    return f"geometric mean {math.exp(v.mean()):.3f} (s.e. x/ {math.exp(se):.3f})"
+
+
 def print_table(table: dict) -> None:
     labels = table["settings"]
     ref, other = labels[0], labels[1:]
+    pooled = {lab: [] for lab in other}
     print(f"rate* over {100 * table['window']:.2f} % porosity windows from each level "
           f"(secant of strain against t*); ratio = {ref} / each other setting")
     for level, rows in table["levels"].items():
@@ -219,7 +229,9 @@ def print_table(table: dict) -> None:
             print(line)
         for lab in other:
             m, sd, se, n = _stats(ratios[lab])
-            print(f"  ratio {ref} / {lab}: mean {m:.3f}, sd {sd:.3f}, s.e. {se:.3f} ({n} seeds)")
+            print(f"  ratio {ref} / {lab}: mean {m:.3f}, sd {sd:.3f}, s.e. {se:.3f} ({n} seeds); "
+                  f"{_geometric(ratios[lab])}")
+            pooled[lab].extend(ratios[lab])
         for lab in labels:
             m, sd, se, n = _stats(rates[lab])
             ms, _, _, _ = _stats(steps[lab])
@@ -227,6 +239,11 @@ def print_table(table: dict) -> None:
             print(f"  {lab}: mean rate* {m:.4g}, spread between seeds (cv) {100 * cv:.1f} %, "
                   f"s.e. of the mean {100 * se / m if n > 1 else math.nan:.1f} %, "
                   f"mean steps {ms:.0f} ({n} seeds)")
+    print("\nall levels together:")
+    for lab in other:
+        m, sd, se, n = _stats(pooled[lab])
+        print(f"  ratio {ref} / {lab}: mean {m:.3f}, sd {sd:.3f}, s.e. {se:.3f} ({n} windows); "
+              f"{_geometric(pooled[lab])}")
 
 
 def main(argv=None) -> int:
