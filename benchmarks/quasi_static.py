@@ -30,9 +30,12 @@ resumes interrupted ones, so the study can be stopped and continued.  With
 ``--analyse-only`` nothing runs and the table is made from what is there.
 The table is also written to ``DIR/quasi_static.json``.
 
-Cost on this workplace's 2-core machine (two workers): making a sample and
-creeping it to 38 % take about 6 minutes per seed; a 0.5 % window at I =
-1e-5 takes 100,000-300,000 steps (2-5 minutes), at I = 1e-4 a tenth of that.
+Cost on a 2-core machine with two workers (about 1,000 steps/s each on 4,500
+spheres): making a sample takes about 190,000 steps and creeping it to 38 %
+about 170,000; a 0.5 % window at I = 1e-5 takes 35,000-180,000 steps, at
+I = 1e-4 9,000-25,000, at the fixed Z = 1e-13 4,000-55,000.  The defaults
+(4 seeds, 3 levels, two settings) take about an hour; 8 seeds at 4 levels
+with ``--fixed-z 1e-13`` about 2.5 hours.
 """
 
 from __future__ import annotations
