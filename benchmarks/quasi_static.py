@@ -35,7 +35,7 @@ spheres): making a sample takes about 190,000 steps and creeping it to 38 %
 about 170,000; a 0.5 % window at I = 1e-5 takes 35,000-180,000 steps, at
 I = 1e-4 9,000-25,000, at the fixed Z = 1e-13 4,000-55,000.  The defaults
 (4 seeds, 3 levels, two settings) take about an hour; 8 seeds at 4 levels
-with ``--fixed-z 1e-13`` about 2.5 hours.
+with ``--fixed-z 1e-13`` about 1.5 hours.
 """
 
 from __future__ import annotations
