@@ -81,7 +81,7 @@ def run(config: Path, output: Path | None, quiet: bool, threads: int | None,
     except ConfigError as err:
         raise click.ClickException(f"{config}: {err}") from None
     if threads is not None:
-        cfg = cfg.model_copy(update={"run": cfg.run.model_copy(update={"threads": threads})})
+        cfg = cfg.with_threads(threads)
     _run(cfg, output or config.with_suffix(".h5"), quiet, overwrite)
 
 

@@ -339,6 +339,10 @@ class Config(_Model):
     def to_toml(self) -> str:
         return tomli_w.dumps(drop_none(self.model_dump(mode="json")))
 
+    def with_threads(self, threads: int) -> "Config":
+        """A copy that runs the compiled kernels on ``threads`` threads (``run.threads``)."""
+        return self.model_copy(update={"run": self.run.model_copy(update={"threads": threads})})
+
 
 def drop_none(obj: Any) -> Any:
     if isinstance(obj, dict):

@@ -523,7 +523,7 @@ def resume(results: str | Path, progress: bool = True, threads: int | None = Non
     ck = read_checkpoint(checkpoint_path(results))
     cfg = loads_config(ck.config)
     if threads is not None:
-        cfg = cfg.model_copy(update={"run": cfg.run.model_copy(update={"threads": threads})})
+        cfg = cfg.with_threads(threads)
     sim = Simulation(cfg, checkpoint=ck)
     if sim.progress.phase >= len(cfg.phase):
         raise ConfigError(f"the run of {results} is already complete; nothing to resume")

@@ -388,7 +388,7 @@ class CaseResult:
 
 def _sweep_config(cfg: Config) -> Config:
     """The case's config as run: one compiled-kernel thread per task."""
-    return cfg.model_copy(update={"run": cfg.run.model_copy(update={"threads": 1})})
+    return cfg.with_threads(1)
 
 
 def local_cluster(workers: int | None = None, threads_per_worker: int = 1):
