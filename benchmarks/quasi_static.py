@@ -41,6 +41,7 @@ with ``--fixed-z 1e-13`` about 1.5 hours.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import math
 import sys
@@ -55,7 +56,7 @@ MAKE_B = HERE / "time_to_solution" / "make_B.toml"
 
 
 def make_config(base: dict, seed: int) -> dict:
-    cfg = json.loads(json.dumps(base))
+    cfg = copy.deepcopy(base)
     cfg.setdefault("run", {})["seed"] = int(seed)
     return cfg
 
@@ -123,7 +124,7 @@ def _stage(name: str, toml_text: str, results: str, *after: dict) -> dict:
 
 
 def run_study(args) -> None:
-    from distributed import Client
+    from distributed import Client, as_completed
     from tqdm import tqdm
 
     from ipsdem.sweep import local_cluster
@@ -139,8 +140,6 @@ def run_study(args) -> None:
                 futures[(seed, name)] = client.submit(
                     _stage, f"seed{seed}/{name}", text, str(d / f"{name}.h5"),
                     *[futures[(seed, a)] for a in after], key=f"seed{seed}-{name}", pure=False)
-        from distributed import as_completed
-
         with tqdm(total=len(futures), desc="stages", unit="run") as bar:
             for fut in as_completed(list(futures.values())):
                 out = fut.result()

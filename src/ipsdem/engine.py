@@ -424,11 +424,10 @@ def _variant(func, suffix):
 
 _measure_walls = njit(cache=True, inline="always")(_measure_walls)
 _servo = njit(cache=True, inline="always")(_servo)
-# contract: fused multiply-adds (one rounding instead of two); the same in both loops
-_FASTMATH = set()
-advance_serial = njit(cache=True, fastmath=_FASTMATH)(_variant(advance, "_serial"))
-advance_parallel = njit(cache=True, parallel=True, fastmath=_FASTMATH)(
-    _variant(advance, "_parallel"))
+# no fastmath, not even fused multiply-adds: the two loops would then round differently
+# and the results would depend on the number of threads
+advance_serial = njit(cache=True)(_variant(advance, "_serial"))
+advance_parallel = njit(cache=True, parallel=True)(_variant(advance, "_parallel"))
 
 #: particles from which the parallel loop is used when more than one thread is set
 PARALLEL_MIN_PARTICLES = 2000
