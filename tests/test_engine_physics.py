@@ -406,27 +406,33 @@ def _busy_state(cylinder):
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
 @pytest.mark.parametrize("cylinder", [False, True], ids=["periodic", "cylinder"])
 def test_bitwise_reproducible_across_thread_counts(cylinder, monkeypatch):
-    """The same run on 1 and on 2 threads gives identical arrays (np.array_equal, exact).
+    """The same run through the serial loop, and through the parallel loop on 1 and on 2
+    threads, gives identical arrays (np.array_equal, exact).
 
-    The engine may pick a serial kernel for small systems
-    (``engine.PARALLEL_MIN_PARTICLES``); the threshold is lowered so that the
-    2-thread run really goes through the parallel loop, and is compared with
-    the 1-thread (serial) run.
+    The engine picks the serial loop for small systems
+    (``engine.PARALLEL_MIN_PARTICLES``); the threshold is moved so that each
+    run goes through the loop it names.
     """
-    monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES", 0, raising=False)
     old = numba.get_num_threads()
     results = []
     try:
-        for nthreads in (1, 2):
+        for loop, nthreads in (("serial", 1), ("parallel", 1), ("parallel", 2)):
+            monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES",
+                                0 if loop == "parallel" else 10**9, raising=False)
             numba.set_num_threads(nthreads)
-            if nthreads > 1:
-                assert engine.kernel(80) is engine.advance_parallel
+            assert engine.kernel(80) is getattr(engine, f"advance_{loop}")
             st = _busy_state(cylinder)
             st.advance(800)
             results.append(st)
     finally:
         numba.set_num_threads(old)
-    a, b = results
+    a = results[0]
+    for b in results[1:]:
+        _assert_same_run(a, b)
+
+
+def _assert_same_run(a, b):
+    """Two runs of the same system ended in the same state, every array bit for bit."""
     assert a.rebuilds > 1  # the neighbour list was rebuilt along the way
     assert a.step == b.step and a.rebuilds == b.rebuilds
     for name in ("x", "v", "w", "f", "t", "disp", "pi", "pj", "row_ptr", "slab_ptr",

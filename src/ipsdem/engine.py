@@ -6,27 +6,30 @@ more than half the skin) or when the state blows up.  One step, in order:
 
 1. half kick and drift (velocity Verlet, translation and rotation), periodic
    wrap; the top plane moves by its velocity;
-2. pair pass, in two colours of slabs (see :mod:`ipsdem.neighbors`): for each
-   particle, the contact forces and history of the pairs in its row
-   (:func:`ipsdem.forces.pair_force`), added to the partner at once and to
-   the particle itself at the end of the row;
-3. particle pass: its wall contacts (:func:`ipsdem.forces.wall_force`),
+2. pair pass (:func:`_pair_pass`): every listed pair on its own, its force,
+   torque arms, area and history (:func:`ipsdem.forces.pair_force`), into
+   per-pair arrays; the loop computes several pairs at once in vector
+   registers;
+3. sum pass, in two colours of slabs (see :mod:`ipsdem.neighbors`): for each
+   particle, the pairs of its row added to the partner at once and to the
+   particle itself at the end of the row;
+4. particle pass: its wall contacts (:func:`ipsdem.forces.wall_force`),
    gravity, damping, then the second half kick and the blow-up checks;
-4. serial: wall stresses and the servo's new velocity.
+5. serial: wall stresses and the servo's new velocity.
 
-The parallel loop runs each colour of slabs, and passes 1 and 3, with
-``prange``; the slabs of one colour write disjoint particles.  Each
-particle's forces are summed in an order set by the neighbour list alone,
-so the serial and parallel loops give the same result bit for bit, for any
-number of threads.
+The parallel loop runs passes 1, 2 and 4, and each colour of slabs, with
+``prange``; the slabs of one colour write disjoint particles.  Each pair is
+computed alone and each particle's forces are summed in an order set by the
+neighbour list alone, so the serial and parallel loops give the same result
+bit for bit, for any number of threads.
 """
 
 import math
 import types
 
-import numba
 import numpy as np
 from numba import njit, prange
+from numba.core.compiler import Compiler
 
 from ipsdem.forces import local_damping, pair_force, wall_force
 from ipsdem.params import (
@@ -164,8 +167,47 @@ def _wall_geometry(slot, x0, x1, x2, zbot, ztop, vtop, rcyl):
     return rcyl - rho, -x0 / rho, -x1 / rho, 0.0, 0.0
 
 
+def _pair_pass(pi, pj, x, v, w, r, hs, hd, pF, pC, pl, pfn, parea, kn, ks, mu, law, c, z,
+               hist_dt, rescale, periodic, lx, ly, evaluate):
+    """Every listed pair on its own: its force on the owner ``pF``, ``n x Ft`` ``pC``, the
+    branch lengths ``pl``, normal force and area, and (unless ``evaluate``) its new history.
+
+    The arrays are (k, P), one component per row, so that the compiled loop
+    computes several pairs at once in vector registers.
+    """
+    npair = pj.shape[0]
+    for k in prange(npair):
+        i = pi[k]
+        j = pj[k]
+        d0 = x[i, 0] - x[j, 0]
+        d1 = x[i, 1] - x[j, 1]
+        d2 = x[i, 2] - x[j, 2]
+        if periodic:
+            d0 = wrapped_image(d0, lx)
+            d1 = wrapped_image(d1, ly)
+        (touch, fn, F0, F1, F2, C0, C1, C2, li, lj, area, s0, s1, s2, dl) = pair_force(
+            d0, d1, d2, r[i], r[j], v[i, 0], v[i, 1], v[i, 2], v[j, 0], v[j, 1], v[j, 2],
+            w[i, 0], w[i, 1], w[i, 2], w[j, 0], w[j, 1], w[j, 2],
+            hs[0, k], hs[1, k], hs[2, k], hd[k], kn, ks, mu, law, c, z, hist_dt, rescale)
+        if not evaluate:
+            hs[0, k] = s0
+            hs[1, k] = s1
+            hs[2, k] = s2
+            hd[k] = dl
+        pF[0, k] = F0
+        pF[1, k] = F1
+        pF[2, k] = F2
+        pC[0, k] = C0
+        pC[1, k] = C1
+        pC[2, k] = C2
+        pl[0, k] = li
+        pl[1, k] = lj
+        pfn[k] = fn
+        parea[k] = area
+
+
 def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
-            pj, row_ptr, slab_ptr, slab_members, hs, hd, pF, pfn, parea,
+            pi, pj, row_ptr, slab_ptr, slab_members, hs, hd, pF, pC, pl, pfn, parea,
             ws, wd, wfn, par, box, guard, info, evaluate):
     """Advance up to ``nsteps`` steps; return the number of steps taken.
 
@@ -177,11 +219,12 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
     Arrays: positions ``x``, velocities ``v``, angular velocities ``w``,
     forces ``f`` and torques ``t`` (N, 3); ``disp`` (N, 3) displacement since
     the last rebuild; ``r``, ``m``, ``inv_m``, ``inv_i`` (N,).  The list as
-    built by :func:`ipsdem.neighbors.build_pairs` (partners ``pj``, rows
-    ``row_ptr``, slabs ``slab_ptr``, ``slab_members``), with history ``hs``
-    (P, 3) tangential displacement and ``hd`` (P,) dissolved overlap; the
-    pair outputs ``pF`` (P, 3: force on the owner), ``pfn`` and ``parea``
-    (P,) are written on the last step of a call only.  Wall-contact history
+    built by :func:`ipsdem.neighbors.build_pairs` (owners ``pi``, partners
+    ``pj``, rows ``row_ptr``, slabs ``slab_ptr``, ``slab_members``), with
+    history ``hs`` (3, P) tangential displacement and ``hd`` (P,) dissolved
+    overlap; the pair arrays ``pF`` (3, P: force on the owner), ``pC`` (3, P:
+    ``n x Ft``), ``pl`` (2, P: branch lengths), ``pfn`` and ``parea`` (P,) hold
+    the last step's values.  Wall-contact history
     ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par``
     and ``box`` as in :mod:`ipsdem.params`; ``guard`` (N,) the largest
     elastic overlap of each sphere over its radius; ``info`` (NINFO,) reports.
@@ -190,6 +233,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
     (and likewise for rotation; derived, standard DEM practice).
     """
     n = x.shape[0]
+    npair = pj.shape[0]
     nslab = slab_ptr.shape[0] - 1
     ncolour = 1 if nslab == 1 else 2
     dt = par[DT]
@@ -240,26 +284,21 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
                     info[INFO_REBUILD] = 1.0
                     info[INFO_DRIFTED] = 1.0
                     return step
-        # the last step of a call leaves every pair's force, normal force and area
         last = evaluate or step == nsteps - 1
         ztop = box[ZTOP]
         vtop = box[VTOP]
-        # pair pass: slabs of one colour write disjoint particles
+        # pair pass: each pair on its own (a compiled function of its own, so that the
+        # compiler vectorises it)
+        _pair_pass(pi, pj, x, v, w, r, hs, hd, pF, pC, pl, pfn, parea, kn, ks, mu, law, c, z,
+                   hist_dt, rescale, periodic, lx, ly, evaluate)
+        # sum pass: each pair's force and torques added to both particles, in slabs of one
+        # colour at a time (they write disjoint particles), each row in list order; a pair
+        # apart adds exact zeros
         for colour in range(ncolour):
             for q in prange((nslab - colour + ncolour - 1) // ncolour):
                 s = q * ncolour + colour
                 for u in range(slab_ptr[s], slab_ptr[s + 1]):
                     i = slab_members[u]
-                    xi0 = x[i, 0]
-                    xi1 = x[i, 1]
-                    xi2 = x[i, 2]
-                    ri = r[i]
-                    vi0 = v[i, 0]
-                    vi1 = v[i, 1]
-                    vi2 = v[i, 2]
-                    wi0 = w[i, 0]
-                    wi1 = w[i, 1]
-                    wi2 = w[i, 2]
                     fi0 = f[i, 0]
                     fi1 = f[i, 1]
                     fi2 = f[i, 2]
@@ -269,44 +308,29 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
                     gi = guard[i]
                     for k in range(row_ptr[i], row_ptr[i + 1]):
                         j = pj[k]
-                        d0 = xi0 - x[j, 0]
-                        d1 = xi1 - x[j, 1]
-                        d2 = xi2 - x[j, 2]
-                        if periodic:
-                            d0 = wrapped_image(d0, lx)
-                            d1 = wrapped_image(d1, ly)
-                        (touch, fn, F0, F1, F2, C0, C1, C2, li, lj, area, s0, s1, s2,
-                         dl) = pair_force(
-                            d0, d1, d2, ri, r[j], vi0, vi1, vi2,
-                            v[j, 0], v[j, 1], v[j, 2], wi0, wi1, wi2,
-                            w[j, 0], w[j, 1], w[j, 2], hs[k, 0], hs[k, 1], hs[k, 2], hd[k],
-                            kn, ks, mu, law, c, z, hist_dt, rescale)
-                        if not evaluate:
-                            hs[k, 0] = s0
-                            hs[k, 1] = s1
-                            hs[k, 2] = s2
-                            hd[k] = dl
-                        if last:
-                            pF[k, 0] = F0
-                            pF[k, 1] = F1
-                            pF[k, 2] = F2
-                            pfn[k] = fn
-                            parea[k] = area
-                        if touch != 0.0:
-                            fi0 += F0
-                            fi1 += F1
-                            fi2 += F2
-                            ti0 += li * C0
-                            ti1 += li * C1
-                            ti2 += li * C2
-                            gi = max(gi, fn)
-                            f[j, 0] -= F0
-                            f[j, 1] -= F1
-                            f[j, 2] -= F2
-                            t[j, 0] += lj * C0
-                            t[j, 1] += lj * C1
-                            t[j, 2] += lj * C2
-                            guard[j] = max(guard[j], fn)
+                        F0 = pF[0, k]
+                        F1 = pF[1, k]
+                        F2 = pF[2, k]
+                        C0 = pC[0, k]
+                        C1 = pC[1, k]
+                        C2 = pC[2, k]
+                        li = pl[0, k]
+                        lj = pl[1, k]
+                        fn = pfn[k]
+                        fi0 += F0
+                        fi1 += F1
+                        fi2 += F2
+                        ti0 += li * C0
+                        ti1 += li * C1
+                        ti2 += li * C2
+                        gi = max(gi, fn)
+                        f[j, 0] -= F0
+                        f[j, 1] -= F1
+                        f[j, 2] -= F2
+                        t[j, 0] += lj * C0
+                        t[j, 1] += lj * C1
+                        t[j, 2] += lj * C2
+                        guard[j] = max(guard[j], fn)
                     f[i, 0] = fi0
                     f[i, 1] = fi1
                     f[i, 2] = fi2
@@ -412,22 +436,53 @@ def new_info() -> np.ndarray:
 
 # One source, two compiled loops: prange runs as range in the serial one.
 # Small systems are faster serial (a parallel region costs microseconds to
-# start); results are bitwise equal either way.
-def _variant(func, suffix):
-    """A copy of ``func`` under its own name, so that each variant has its own cache entry."""
-    copy = types.FunctionType(func.__code__, func.__globals__, func.__name__ + suffix,
+# start); results are bitwise equal either way.  From PARALLEL_MIN_PARTICLES
+# on, the parallel loop is used even on one thread: each of its passes is a
+# function of its own, which the compiler optimises better than the one long
+# serial loop (about 10 % faster on the benchmark packing).
+def _variant(func, suffix, **names):
+    """A copy of ``func`` under its own name, so that each variant has its own cache entry;
+    ``names`` rebinds globals it calls."""
+    scope = {**func.__globals__, **names} if names else func.__globals__
+    copy = types.FunctionType(func.__code__, scope, func.__name__ + suffix,
                               func.__defaults__, func.__closure__)
     copy.__qualname__ = func.__qualname__ + suffix
     copy.__doc__ = func.__doc__
     return copy
 
 
+class _NoAliasCompiler(Compiler):
+    """Numba's compiler, telling LLVM that no two array arguments overlap.
+
+    Without it the compiler must assume that a store into, say, ``hs`` may
+    change ``x``, and it computes the pair pass one pair at a time; with it
+    the pass runs several pairs per vector register.  :func:`advance` is only
+    ever called with distinct arrays (:class:`ipsdem.state.State` owns them).
+    (Numba marks the loops of ``prange`` so by itself; this does the same for
+    the serial loop.)
+    """
+
+    def __init__(self, typingctx, targetctx, library, args, return_type, flags, locals):
+        flags = flags.copy()
+        flags.noalias = True
+        super().__init__(typingctx, targetctx, library, args, return_type, flags, locals)
+
+
 _measure_walls = njit(cache=True, inline="always")(_measure_walls)
 _servo = njit(cache=True, inline="always")(_servo)
 # no fastmath, not even fused multiply-adds: the two loops would then round differently
 # and the results would depend on the number of threads
-advance_serial = njit(cache=True)(_variant(advance, "_serial"))
-advance_parallel = njit(cache=True, parallel=True)(_variant(advance, "_parallel"))
+# error_model="numpy": a division by zero gives inf or NaN (which the blow-up check
+# reports) instead of raising, so that the loop has no branch out of it and vectorises
+_pair_pass_serial = njit(cache=True, error_model="numpy", pipeline_class=_NoAliasCompiler)(
+    _variant(_pair_pass, "_serial"))
+_pair_pass_parallel = njit(cache=True, parallel=True, error_model="numpy",
+                           pipeline_class=_NoAliasCompiler)(_variant(_pair_pass, "_parallel"))
+advance_serial = njit(cache=True, error_model="numpy", pipeline_class=_NoAliasCompiler)(
+    _variant(advance, "_serial", _pair_pass=_pair_pass_serial))
+advance_parallel = njit(cache=True, parallel=True, error_model="numpy",
+                        pipeline_class=_NoAliasCompiler)(
+    _variant(advance, "_parallel", _pair_pass=_pair_pass_parallel))
 
 #: particles from which the parallel loop is used when more than one thread is set
 PARALLEL_MIN_PARTICLES = 2000
@@ -435,6 +490,6 @@ PARALLEL_MIN_PARTICLES = 2000
 
 def kernel(n_particles: int):
     """The compiled loop to use for a system of this size (the results are the same)."""
-    if n_particles >= PARALLEL_MIN_PARTICLES and numba.get_num_threads() > 1:
+    if n_particles >= PARALLEL_MIN_PARTICLES:
         return advance_parallel
     return advance_serial

@@ -46,8 +46,7 @@ def pair_force(d0, d1, d2, ri, rj, vi0, vi1, vi2, vj0, vj1, vj2, wi0, wi1, wi2, 
     """
     dist2 = d0 * d0 + d1 * d1 + d2 * d2
     rsum = ri + rj
-    if dist2 >= rsum * rsum:
-        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    touch = dist2 < rsum * rsum
     # 1/d as d / d^2: the square root and the division run side by side, not one after
     # the other (every later line waits for n)
     dist = math.sqrt(dist2)
@@ -72,9 +71,18 @@ def pair_force(d0, d1, d2, ri, rj, vi0, vi1, vi2, vj0, vj1, vj2, wi0, wi1, wi2, 
     area = math.pi * lens_radius_sq_from_branch(ri, li)
     if law != 0:
         delta += pressure_solution_rate(law, c, z, fn, area) * dt
-    return (1.0, fn, fn * nx + t0, fn * ny + t1, fn * nz + t2,
-            ny * t2 - nz * t1, nz * t0 - nx * t2, nx * t1 - ny * t0,
-            li, lj, area, s0, s1, s2, delta)
+    f0 = fn * nx + t0
+    f1 = fn * ny + t1
+    f2 = fn * nz + t2
+    c0 = ny * t2 - nz * t1
+    c1 = nz * t0 - nx * t2
+    c2 = nx * t1 - ny * t0
+    # apart: everything is computed and then replaced by zero, with one return, so that
+    # a loop over pairs can compute several pairs at once in vector registers (a second
+    # return of a tuple stops the compiler from vectorising)
+    if not touch:
+        fn = f0 = f1 = f2 = c0 = c1 = c2 = li = lj = area = s0 = s1 = s2 = delta = 0.0
+    return (1.0 if touch else 0.0, fn, f0, f1, f2, c0, c1, c2, li, lj, area, s0, s1, s2, delta)
 
 
 @njit(cache=True, inline="always")

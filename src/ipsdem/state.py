@@ -82,6 +82,9 @@ class State:
     pF: np.ndarray = None
     pfn: np.ndarray = None
     parea: np.ndarray = None
+    # scratch of the pair pass, not saved: n x Ft (P, 3) and the branch lengths (P, 2)
+    pC: np.ndarray = field(default=None, metadata={"scratch": True})
+    pl: np.ndarray = field(default=None, metadata={"scratch": True})
     # wall-contact history, one slot per wall
     ws: np.ndarray = None
     wd: np.ndarray = None
@@ -188,11 +191,13 @@ class State:
             hd = np.zeros(len(pi))
         self.pi, self.pj = pi, pj
         self.row_ptr, self.slab_ptr, self.slab_members = row_ptr, slab_ptr, slab_members
-        self.hs, self.hd = hs, hd
+        self.hs, self.hd = np.asfortranarray(hs), hd
         npair = len(pi)
-        self.pF = np.zeros((npair, 3))
+        self.pF = np.zeros((npair, 3), order="F")
         self.pfn = np.zeros(npair)
         self.parea = np.zeros(npair)
+        self.pC = np.zeros((npair, 3), order="F")
+        self.pl = np.zeros((npair, 2), order="F")
         self.disp = np.zeros((self.n, 3))
         self.rebuilds += 1
         self.info[engine.INFO_REBUILD] = 0.0
@@ -212,12 +217,29 @@ class State:
         if self.info[engine.INFO_REBUILD]:
             self.rebuild()
 
+    def _pair_components(self) -> tuple[np.ndarray, ...]:
+        """The (P, k) pair arrays as (k, P) views, each component contiguous.
+
+        The pair pass reads and writes one component of many pairs at a time
+        (several pairs per vector register), so the arrays are stored column by
+        column; a copy (a restart, :meth:`continued`) is put back in that order.
+        """
+        npair = self.pj.shape[0]
+        for name, k in (("hs", 3), ("pF", 3), ("pC", 3), ("pl", 2)):
+            arr = getattr(self, name)
+            if arr is None or arr.shape != (npair, k):
+                setattr(self, name, np.zeros((npair, k), order="F"))
+            elif not arr.flags.f_contiguous:
+                setattr(self, name, np.asfortranarray(arr))
+        return self.hs.T, self.pF.T, self.pC.T, self.pl.T
+
     def _kernel(self, nsteps: int, evaluate: bool = False) -> int:
+        hs, pF, pC, pl = self._pair_components()
         return engine.kernel(self.n)(
             nsteps, self.x, self.v, self.w, self.f, self.t, self.disp,
             self.r, self.m, self.inv_m, self.inv_i,
-            self.pj, self.row_ptr, self.slab_ptr, self.slab_members,
-            self.hs, self.hd, self.pF, self.pfn, self.parea,
+            self.pi, self.pj, self.row_ptr, self.slab_ptr, self.slab_members,
+            hs, self.hd, pF, pC, pl, self.pfn, self.parea,
             self.ws, self.wd, self.wfn, self.par, self.box, self.guard, self.info, evaluate,
         )
 

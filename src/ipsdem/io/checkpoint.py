@@ -44,7 +44,7 @@ class Checkpoint:
 
 def _state_arrays(state: State) -> dict[str, np.ndarray]:
     return {f.name: getattr(state, f.name) for f in fields(state)
-            if isinstance(getattr(state, f.name), np.ndarray)}
+            if isinstance(getattr(state, f.name), np.ndarray) and not f.metadata.get("scratch")}
 
 
 def write_checkpoint(path: str | Path, state: State, progress: dict, config: str,
@@ -82,7 +82,7 @@ def _check_layout(path: Path, arrays: dict) -> None:
 
     expected = {"par": (NPAR,), "box": (NBOX,), "info": (NINFO,)}
     missing = [f.name for f in fields(State) if f.name not in arrays and
-               f.name not in _SCALARS]
+               f.name not in _SCALARS and not f.metadata.get("scratch")]
     wrong = [name for name, shape in expected.items()
              if name in arrays and arrays[name].shape != shape]
     if missing or wrong:
