@@ -7,8 +7,9 @@ Measures, in one run and on the same packing (``benchmarks/data/dense4500.csv``)
 particle-steps per second (``steps * N / time``) of
 
 * ipsdem with diffusion-controlled pressure solution on, on 1 numba thread
-  (the serial loop) and on 2 threads (the parallel loop, forced at any size by
-  ``engine.PARALLEL_MIN_PARTICLES = 0``);
+  and on 2 threads (the compiled loop each used is printed: the parallel one
+  from ``engine.PARALLEL_MIN_PARTICLES`` spheres on, forced at any size on 2
+  threads);
 * LAMMPS: ``pair_style gran/hooke/history`` on 1 core, its ``/omp`` variant
   on 2 OpenMP threads, on 2 MPI ranks, and ``pair_style granular`` (hooke +
   tangential linear_history) on 1 core.
@@ -133,12 +134,11 @@ def main(argv=None) -> int:
     print(f"ipsdem warm-up (compile or cache load of both loops): "
           f"{time.perf_counter() - t0:.1f} s; numba threading layer: {numba.threading_layer()}")
 
-    rows = [("ipsdem", "pressure solution on, serial loop, 1 thread", 1, ("ips", 1, True)),
-            ("ipsdem", "pressure solution on, parallel loop, 2 threads", 2, ("ips", 2, True))]
+    rows = [("ipsdem", "pressure solution on, 1 thread", 1, ("ips", 1, True)),
+            ("ipsdem", "pressure solution on, 2 threads", 2, ("ips", 2, True))]
     if args.ps_off:
-        rows += [("ipsdem", "pressure solution off, serial loop, 1 thread", 1, ("ips", 1, False)),
-                 ("ipsdem", "pressure solution off, parallel loop, 2 threads", 2,
-                  ("ips", 2, False))]
+        rows += [("ipsdem", "pressure solution off, 1 thread", 1, ("ips", 1, False)),
+                 ("ipsdem", "pressure solution off, 2 threads", 2, ("ips", 2, False))]
     if lmp:
         from lammps_runner import CONFIGS, run_config, write_data
 
@@ -158,7 +158,7 @@ def main(argv=None) -> int:
                     out = ipsdem_round(p, spec[1], args.steps, args.warmup, ps=spec[2])
                     results[label].append(out["rate"])
                     extra[label] = {"rebuilds": out["rebuilds"], "ke": out["kinetic_energy"],
-                                    "contacts": out["contacts"]}
+                                    "contacts": out["contacts"], "loop": out["kernel"]}
                 else:
                     try:
                         run = run_config(lmp, spec[1], p, data, tmp, args.warmup, args.steps)
@@ -194,6 +194,8 @@ def main(argv=None) -> int:
           "integrate the same system: ipsdem with pressure solution off (--ps-off) and LAMMPS "
           "agree to about 3 digits, pressure solution adds motion)")
     for label, e in extra.items():
+        if e.get("loop"):
+            print(f"  ipsdem {label}: compiled loop {e['loop']}")
         if e.get("cpu"):
             print(f"  LAMMPS {label}: {e['cpu']}")
 

@@ -435,8 +435,7 @@ def _assert_same_run(a, b):
     """Two runs of the same system ended in the same state, every array bit for bit."""
     assert a.rebuilds > 1  # the neighbour list was rebuilt along the way
     assert a.step == b.step and a.rebuilds == b.rebuilds
-    for name in ("x", "v", "w", "f", "t", "disp", "pi", "pj", "row_ptr", "slab_ptr",
-                 "slab_members",
+    for name in ("x", "v", "w", "f", "t", "disp", "pi", "pj", "row_ptr", "col_ptr", "col_pair",
                  "hs", "hd", "pF", "pfn", "parea", "ws", "wd", "wfn", "guard", "ids", "box"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
 

@@ -25,47 +25,28 @@ def unordered(pi, pj):
     return pair_set(np.minimum(pi, pj), np.maximum(pi, pj))
 
 
-def check_structure(n, box, skin, r, pi, pj, row_ptr, slab_ptr, slab_members):
-    """Half list in rows by owner, each row sorted; slabs cover every particle once, and
-    every pair joins one slab to itself or to the next (so that one colour of slabs
-    writes disjoint particles)."""
+def check_structure(n, box, skin, r, pi, pj, row_ptr, col_ptr, col_pair):
+    """Half list in rows by owner (the lower index), each row sorted; the transposed
+    index lists, for each particle, exactly the pairs it is the partner in, ascending."""
     npair = len(pi)
-    for a in (pi, pj, row_ptr, slab_ptr, slab_members):
+    for a in (pi, pj, row_ptr, col_ptr, col_pair):
         assert a.dtype == np.int64
     assert len(pj) == npair and len(row_ptr) == n + 1
     if npair:
-        assert np.all(pi != pj)
+        assert np.all(pi < pj), "a pair belongs to its lower index"
         assert pi.min() >= 0 and pj.max() < n
         keys = pi * n + pj
         assert np.all(np.diff(keys) > 0), "rows in particle order, each sorted by partner"
     # rows: pairs row_ptr[i]:row_ptr[i+1] are exactly those with pi == i
     assert row_ptr[0] == 0 and row_ptr[-1] == npair
     assert np.array_equal(np.diff(row_ptr), np.bincount(pi, minlength=n))
-    # slabs
-    ns = len(slab_ptr) - 1
-    assert slab_ptr[0] == 0 and slab_ptr[-1] == n and np.all(np.diff(slab_ptr) >= 0)
-    assert np.array_equal(np.sort(slab_members), np.arange(n))
-    slab = np.empty(n, dtype=np.int64)
-    for s in range(ns):
-        members = slab_members[slab_ptr[s]:slab_ptr[s + 1]]
-        assert np.all(np.diff(members) > 0)
-        slab[members] = s
-    periodic = int(box[P.LATERAL]) == P.LATERAL_PERIODIC
-    if periodic:
-        assert ns == 1 or (ns % 2 == 0 and ns >= 4)
-    if npair and ns > 1:
-        si, sj = slab[pi], slab[pj]
-        step = (sj - si) % ns if periodic else sj - si
-        assert np.all((step == 0) | (step == 1)), "a pair reaches beyond the next slab"
-        assert np.all(pi[step == 0] < pj[step == 0])
-        # the two colours: slabs of one colour never write the same particle
-        for colour in (0, 1):
-            owners = [s for s in range(ns) if s % 2 == colour]
-            touched = {}
-            for s in owners:
-                rows = np.flatnonzero(si == s)
-                for q in set(pi[rows].tolist()) | set(pj[rows].tolist()):
-                    assert touched.setdefault(q, s) == s, "two slabs of one colour write q"
+    # transposed index: every pair once, under its partner, ascending
+    assert len(col_ptr) == n + 1 and col_ptr[0] == 0 and col_ptr[-1] == npair
+    assert np.array_equal(np.sort(col_pair), np.arange(npair))
+    for i in range(n):
+        mine = col_pair[col_ptr[i]:col_ptr[i + 1]]
+        assert np.all(np.diff(mine) > 0)
+        assert np.array_equal(mine, np.flatnonzero(pj == i))
 
 
 @st.composite

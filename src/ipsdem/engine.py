@@ -10,16 +10,15 @@ more than half the skin) or when the state blows up.  One step, in order:
    torque arms, area and history (:func:`ipsdem.forces.pair_force`), into
    per-pair arrays; the loop computes several pairs at once in vector
    registers;
-3. sum pass, in two colours of slabs (see :mod:`ipsdem.neighbors`): for each
-   particle, the pairs of its row added to the partner at once and to the
-   particle itself at the end of the row;
-4. particle pass: its wall contacts (:func:`ipsdem.forces.wall_force`),
-   gravity, damping, then the second half kick and the blow-up checks;
-5. serial: wall stresses and the servo's new velocity.
+3. particle pass: its forces summed over the pairs of its row and then over
+   the pairs it is the partner in (see :mod:`ipsdem.neighbors`), its wall
+   contacts (:func:`ipsdem.forces.wall_force`), gravity, damping, then the
+   second half kick, the blow-up checks and the next step's half kick and
+   drift;
+4. serial: wall stresses and the servo's new velocity.
 
-The parallel loop runs passes 1, 2 and 4, and each colour of slabs, with
-``prange``; the slabs of one colour write disjoint particles.  Each pair is
-computed alone and each particle's forces are summed in an order set by the
+The parallel loop runs passes 1 to 3 with ``prange``.  Each pair is computed
+alone and each particle gathers its own forces, in an order set by the
 neighbour list alone, so the serial and parallel loops give the same result
 bit for bit, for any number of threads.
 """
@@ -167,10 +166,12 @@ def _wall_geometry(slot, x0, x1, x2, zbot, ztop, vtop, rcyl):
     return rcyl - rho, -x0 / rho, -x1 / rho, 0.0, 0.0
 
 
-def _pair_pass(pi, pj, x, v, w, r, hs, hd, pF, pC, pl, pfn, parea, kn, ks, mu, law, c, z,
+def _pair_pass(pi, pj, x, v, w, r, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
                hist_dt, rescale, periodic, lx, ly, evaluate):
-    """Every listed pair on its own: its force on the owner ``pF``, ``n x Ft`` ``pC``, the
-    branch lengths ``pl``, normal force and area, and (unless ``evaluate``) its new history.
+    """Every listed pair on its own: its force on the owner ``pF``, the parts ``l_i n x Ft``
+    ``pti`` and ``l_j n x Ft`` ``ptj`` of the two torques (each sphere's torque is minus
+    the sum of its parts), normal force and area, and (unless ``evaluate``) its new
+    history.
 
     The arrays are (k, P), one component per row, so that the compiled loop
     computes several pairs at once in vector registers.
@@ -197,17 +198,18 @@ def _pair_pass(pi, pj, x, v, w, r, hs, hd, pF, pC, pl, pfn, parea, kn, ks, mu, l
         pF[0, k] = F0
         pF[1, k] = F1
         pF[2, k] = F2
-        pC[0, k] = C0
-        pC[1, k] = C1
-        pC[2, k] = C2
-        pl[0, k] = li
-        pl[1, k] = lj
+        pti[0, k] = li * C0
+        pti[1, k] = li * C1
+        pti[2, k] = li * C2
+        ptj[0, k] = lj * C0
+        ptj[1, k] = lj * C1
+        ptj[2, k] = lj * C2
         pfn[k] = fn
         parea[k] = area
 
 
 def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
-            pi, pj, row_ptr, slab_ptr, slab_members, hs, hd, pF, pC, pl, pfn, parea,
+            pi, pj, row_ptr, col_ptr, col_pair, hs, hd, pF, pti, ptj, pfn, parea,
             ws, wd, wfn, par, box, guard, info, evaluate):
     """Advance up to ``nsteps`` steps; return the number of steps taken.
 
@@ -220,11 +222,11 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
     forces ``f`` and torques ``t`` (N, 3); ``disp`` (N, 3) displacement since
     the last rebuild; ``r``, ``m``, ``inv_m``, ``inv_i`` (N,).  The list as
     built by :func:`ipsdem.neighbors.build_pairs` (owners ``pi``, partners
-    ``pj``, rows ``row_ptr``, slabs ``slab_ptr``, ``slab_members``), with
+    ``pj``, rows ``row_ptr``, the transposed index ``col_ptr``, ``col_pair``), with
     history ``hs`` (3, P) tangential displacement and ``hd`` (P,) dissolved
-    overlap; the pair arrays ``pF`` (3, P: force on the owner), ``pC`` (3, P:
-    ``n x Ft``), ``pl`` (2, P: branch lengths), ``pfn`` and ``parea`` (P,) hold
-    the last step's values.  Wall-contact history
+    overlap; the pair arrays ``pF`` (3, P: force on the owner), ``pti`` and
+    ``ptj`` (3, P: ``l_i n x Ft`` and ``l_j n x Ft``), ``pfn`` and ``parea`` (P,)
+    hold the last step's values.  Wall-contact history
     ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par``
     and ``box`` as in :mod:`ipsdem.params`; ``guard`` (N,) the largest
     elastic overlap of each sphere over its radius; ``info`` (NINFO,) reports.
@@ -233,9 +235,6 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
     (and likewise for rotation; derived, standard DEM practice).
     """
     n = x.shape[0]
-    npair = pj.shape[0]
-    nslab = slab_ptr.shape[0] - 1
-    ncolour = 1 if nslab == 1 else 2
     dt = par[DT]
     hist_dt = 0.0 if evaluate else dt
     half = 0.5 * dt
@@ -270,15 +269,10 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
     for step in range(max(nsteps, 1) if evaluate else nsteps):
         if step == 0:  # later steps drift in the particle pass of the step before
             moved = 0  # particles that have moved more than half the skin since the rebuild
-            for i in prange(n):
-                if not evaluate and not drifted:
+            if not evaluate and not drifted:
+                for i in prange(n):
                     moved += _kick_drift(i, x, v, w, f, t, disp, inv_m, inv_i, half, dt,
                                          periodic, lx, ly, lim2)
-                for d in range(3):  # the pair pass adds into f and t
-                    f[i, d] = 0.0
-                    t[i, d] = 0.0
-                guard[i] = 0.0
-            if not evaluate and not drifted:
                 box[ZTOP] += box[VTOP] * dt
                 if moved > 0:  # rebuild before computing forces
                     info[INFO_REBUILD] = 1.0
@@ -289,66 +283,38 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
         vtop = box[VTOP]
         # pair pass: each pair on its own (a compiled function of its own, so that the
         # compiler vectorises it)
-        _pair_pass(pi, pj, x, v, w, r, hs, hd, pF, pC, pl, pfn, parea, kn, ks, mu, law, c, z,
+        _pair_pass(pi, pj, x, v, w, r, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
                    hist_dt, rescale, periodic, lx, ly, evaluate)
-        # sum pass: each pair's force and torques added to both particles, in slabs of one
-        # colour at a time (they write disjoint particles), each row in list order; a pair
-        # apart adds exact zeros
-        for colour in range(ncolour):
-            for q in prange((nslab - colour + ncolour - 1) // ncolour):
-                s = q * ncolour + colour
-                for u in range(slab_ptr[s], slab_ptr[s + 1]):
-                    i = slab_members[u]
-                    fi0 = f[i, 0]
-                    fi1 = f[i, 1]
-                    fi2 = f[i, 2]
-                    ti0 = t[i, 0]
-                    ti1 = t[i, 1]
-                    ti2 = t[i, 2]
-                    gi = guard[i]
-                    for k in range(row_ptr[i], row_ptr[i + 1]):
-                        j = pj[k]
-                        F0 = pF[0, k]
-                        F1 = pF[1, k]
-                        F2 = pF[2, k]
-                        C0 = pC[0, k]
-                        C1 = pC[1, k]
-                        C2 = pC[2, k]
-                        li = pl[0, k]
-                        lj = pl[1, k]
-                        fn = pfn[k]
-                        fi0 += F0
-                        fi1 += F1
-                        fi2 += F2
-                        ti0 += li * C0
-                        ti1 += li * C1
-                        ti2 += li * C2
-                        gi = max(gi, fn)
-                        f[j, 0] -= F0
-                        f[j, 1] -= F1
-                        f[j, 2] -= F2
-                        t[j, 0] += lj * C0
-                        t[j, 1] += lj * C1
-                        t[j, 2] += lj * C2
-                        guard[j] = max(guard[j], fn)
-                    f[i, 0] = fi0
-                    f[i, 1] = fi1
-                    f[i, 2] = fi2
-                    t[i, 0] = ti0
-                    t[i, 1] = ti1
-                    t[i, 2] = ti2
-                    guard[i] = gi
         # particle pass: walls, gravity, damping, second half kick; then, but for the
         # last step, the next step's first half kick and drift
         bad = 0  # particles too fast, not finite, or overlapping too much
         moved = 0
         for i in prange(n):
-            f0 = f[i, 0]
-            f1 = f[i, 1]
-            f2 = f[i, 2]
-            t0 = -t[i, 0]
-            t1 = -t[i, 1]
-            t2 = -t[i, 2]
+            # the pairs it owns, then those it is the partner in, each in list order
+            f0 = 0.0
+            f1 = 0.0
+            f2 = 0.0
+            t0 = 0.0
+            t1 = 0.0
+            t2 = 0.0
+            fnmax = 0.0
+            for k in range(row_ptr[i], row_ptr[i + 1]):
+                f0 += pF[0, k]
+                f1 += pF[1, k]
+                f2 += pF[2, k]
+                t0 -= pti[0, k]
+                t1 -= pti[1, k]
+                t2 -= pti[2, k]
+                fnmax = max(fnmax, pfn[k])
+            for q in range(col_ptr[i], col_ptr[i + 1]):
+                k = col_pair[q]
+                f0 -= pF[0, k]
+                f1 -= pF[1, k]
+                f2 -= pF[2, k]
+                t0 -= ptj[0, k]
+                t1 -= ptj[1, k]
+                t2 -= ptj[2, k]
+                fnmax = max(fnmax, pfn[k])
             ri = r[i]
             wmax = 0.0
             for slot in range(nwall):
@@ -381,7 +347,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
                 t0 = local_damping(t0, w[i, 0], alpha)
                 t1 = local_damping(t1, w[i, 1], alpha)
                 t2 = local_damping(t2, w[i, 2], alpha)
-            ratio = max(guard[i] / kn, wmax / kwn) / ri
+            ratio = max(fnmax / kn, wmax / kwn) / ri
             guard[i] = ratio
             f[i, 0] = f0
             f[i, 1] = f1
@@ -401,10 +367,6 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
                 elif not last:  # the next step's half kick and drift
                     moved += _kick_drift(i, x, v, w, f, t, disp, inv_m, inv_i, half, dt,
                                          periodic, lx, ly, lim2)
-                    for d in range(3):
-                        f[i, d] = 0.0
-                        t[i, d] = 0.0
-                    guard[i] = 0.0
         _measure_walls(wfn, box)
         if evaluate:
             return 0

@@ -8,16 +8,13 @@ than half the skin.  Periodic pairs use the minimum image, so a pair has one
 key whichever image it is seen through; this needs box lengths of at least
 twice the largest cut-off, which the configuration checks.
 
-Slabs make the force loop safe to run in parallel without atomic writes or a
-second pass (derived, a two-colouring of a domain decomposition): the box is
-cut along x into ``S`` slabs at least one cut-off wide, and a pair is owned
-by the particle in the lower slab (``s`` owns pairs with slab ``s + 1``,
-modulo ``S`` when periodic), or within one slab by the lower index.  The
-rows of slab ``s`` then write only to particles in slabs ``s`` and ``s + 1``,
-so all even slabs can be processed at once, then all odd ones.  ``S`` is
-even and at least 4 when periodic (else 1: one slab, processed serially).
-Every particle's forces are added in an order fixed by the list alone, so
-the result is the same bit for bit for any number of threads.
+Each particle also has the list of pairs in which it is the partner
+(``col_ptr``, ``col_pair``: the transposed index, ascending within each
+particle).  The step computes every pair on its own, then sums each
+particle's forces over its row and then over its partner pairs, a gather
+with no writes shared between particles (derived): the parallel loop needs
+no atomic writes, and every particle's forces are added in an order fixed
+by the list alone, the same bit for bit for any number of threads.
 """
 
 import math
@@ -50,49 +47,6 @@ def _grid(x, r, box, skin):
     size = np.array([ext0 / nc0, ext1 / nc1, max(ext2 / nc2, cs)])
     nc = np.array([nc0, nc1, nc2])
     return periodic, lo, size, nc
-
-
-@njit(cache=True)
-def _slabs(x, r, box, skin):
-    """Number of slabs along x and each particle's slab (see the module docstring)."""
-    periodic = int(box[LATERAL]) == LATERAL_PERIODIC
-    cut = 2.0 * r.max() + skin
-    if periodic:
-        lo, ext = 0.0, box[LX]
-    else:
-        lo, ext = -box[RCYL], 2.0 * box[RCYL]
-    ns = max(1, int(ext / cut))
-    if periodic:
-        ns -= ns % 2
-        if ns < 4:
-            ns = 1
-    width = ext / ns
-    n = x.shape[0]
-    slab = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        q = int(math.floor((x[i, 0] - lo) / width))
-        if periodic:
-            q = q % ns
-        elif q < 0:
-            q = 0
-        elif q >= ns:
-            q = ns - 1
-        slab[i] = q
-    return ns, slab
-
-
-@njit(cache=True, inline="always")
-def _owns(i, j, slab, ns, periodic):
-    """Whether pair (i, j) belongs in the row of i: i's slab is the lower one, or the
-    same slab and i the lower index."""
-    si = slab[i]
-    sj = slab[j]
-    if si == sj:
-        return i < j
-    nxt = si + 1
-    if periodic and nxt == ns:
-        nxt = 0
-    return sj == nxt
 
 
 @njit(cache=True)
@@ -146,9 +100,9 @@ def _within(x, r, i, j, periodic, lx, ly, skin):
 
 
 @njit(cache=True, parallel=True)
-def _scan(x, r, box, skin, cell, start, order, nc, periodic, slab, ns, row_ptr, out_j, fill):
+def _scan(x, r, box, skin, cell, start, order, nc, periodic, row_ptr, out_j, fill):
     """Count (fill=False) or write (fill=True) the partners of every particle i in
-    the pairs it owns."""
+    the pairs it owns (those with a higher index)."""
     n = x.shape[0]
     lx = box[LX]
     ly = box[LY]
@@ -165,7 +119,7 @@ def _scan(x, r, box, skin, cell, start, order, nc, periodic, slab, ns, row_ptr, 
                     q = (a * nc[1] + b) * nc[2] + c
                     for s in range(start[q], start[q + 1]):
                         j = order[s]
-                        if j != i and _owns(i, j, slab, ns, periodic) and _within(
+                        if j > i and _within(
                                 x, r, i, j, periodic, lx, ly, skin):
                             if fill:
                                 out_j[base + k] = j
@@ -201,35 +155,33 @@ def _bucket(key, nbucket):
 
 @njit(cache=True)
 def build_pairs(x, r, box, skin):
-    """Half neighbour list of all pairs closer than ``r_i + r_j + skin``, in slabs.
+    """Half neighbour list of all pairs closer than ``r_i + r_j + skin``, and its transpose.
 
-    Returns ``(pi, pj, row_ptr, slab_ptr, slab_members)``: pair members
-    (int64; ``pi`` the owner, rows in particle order, each sorted by ``pj``),
-    the row pointer of each owner, and the particles of each slab
-    (``slab_members[slab_ptr[s]:slab_ptr[s + 1]]``, ascending).
+    Returns ``(pi, pj, row_ptr, col_ptr, col_pair)``: pair members (int64;
+    ``pi`` the owner, the lower index, rows in particle order, each sorted by
+    ``pj``), the row pointer of each owner, and the pairs in which each
+    particle is the partner (``col_pair[col_ptr[i]:col_ptr[i + 1]]``, ascending).
     """
     n = x.shape[0]
     periodic, lo, size, nc = _grid(x, r, box, skin)
     cell = _cell_of(x, lo, size, nc, periodic)
-    ns, slab = _slabs(x, r, box, skin)
     ncell = nc[0] * nc[1] * nc[2]
     flat = (cell[:, 0] * nc[1] + cell[:, 1]) * nc[2] + cell[:, 2]
     start, order = _bucket(flat, ncell)
     row_ptr = np.zeros(n + 1, dtype=np.int64)
     dummy = np.empty(0, dtype=np.int64)
-    counts = _scan(x, r, box, skin, cell, start, order, nc, periodic, slab, ns, row_ptr, dummy,
-                   False)
+    counts = _scan(x, r, box, skin, cell, start, order, nc, periodic, row_ptr, dummy, False)
     for i in range(n):
         row_ptr[i + 1] = row_ptr[i] + counts[i]
     npair = row_ptr[n]
     pj = np.empty(npair, dtype=np.int64)
-    _scan(x, r, box, skin, cell, start, order, nc, periodic, slab, ns, row_ptr, pj, True)
+    _scan(x, r, box, skin, cell, start, order, nc, periodic, row_ptr, pj, True)
     pi = np.empty(npair, dtype=np.int64)
     for i in range(n):
         for k in range(row_ptr[i], row_ptr[i + 1]):
             pi[k] = i
-    slab_ptr, slab_members = _bucket(slab, ns)
-    return pi, pj, row_ptr, slab_ptr, slab_members
+    col_ptr, col_pair = _bucket(pj, n)
+    return pi, pj, row_ptr, col_ptr, col_pair
 
 
 @njit(cache=True)

@@ -75,16 +75,16 @@ class State:
     pi: np.ndarray = None
     pj: np.ndarray = None
     row_ptr: np.ndarray = None
-    slab_ptr: np.ndarray = None
-    slab_members: np.ndarray = None
+    col_ptr: np.ndarray = None
+    col_pair: np.ndarray = None
     hs: np.ndarray = None
     hd: np.ndarray = None
     pF: np.ndarray = None
     pfn: np.ndarray = None
     parea: np.ndarray = None
-    # scratch of the pair pass, not saved: n x Ft (P, 3) and the branch lengths (P, 2)
-    pC: np.ndarray = field(default=None, metadata={"scratch": True})
-    pl: np.ndarray = field(default=None, metadata={"scratch": True})
+    # scratch of the pair pass, not saved: the torque parts l_i n x Ft and l_j n x Ft (P, 3)
+    pti: np.ndarray = field(default=None, metadata={"scratch": True})
+    ptj: np.ndarray = field(default=None, metadata={"scratch": True})
     # wall-contact history, one slot per wall
     ws: np.ndarray = None
     wd: np.ndarray = None
@@ -182,7 +182,7 @@ class State:
             old = (keys[order], self.hs[order] * sign[order, None], self.hd[order])
         if self.n >= SORT_MIN_PARTICLES:
             self._reorder()
-        pi, pj, row_ptr, slab_ptr, slab_members = build_pairs(self.x, self.r, self.box,
+        pi, pj, row_ptr, col_ptr, col_pair = build_pairs(self.x, self.r, self.box,
                                                               self.par[SKIN])
         if carry and self.pi is not None:
             hs, hd = carry_history(*old, pi, pj, self.ids, self.n)
@@ -190,14 +190,14 @@ class State:
             hs = np.zeros((len(pi), 3))
             hd = np.zeros(len(pi))
         self.pi, self.pj = pi, pj
-        self.row_ptr, self.slab_ptr, self.slab_members = row_ptr, slab_ptr, slab_members
+        self.row_ptr, self.col_ptr, self.col_pair = row_ptr, col_ptr, col_pair
         self.hs, self.hd = np.asfortranarray(hs), hd
         npair = len(pi)
         self.pF = np.zeros((npair, 3), order="F")
         self.pfn = np.zeros(npair)
         self.parea = np.zeros(npair)
-        self.pC = np.zeros((npair, 3), order="F")
-        self.pl = np.zeros((npair, 2), order="F")
+        self.pti = np.zeros((npair, 3), order="F")
+        self.ptj = np.zeros((npair, 3), order="F")
         self.disp = np.zeros((self.n, 3))
         self.rebuilds += 1
         self.info[engine.INFO_REBUILD] = 0.0
@@ -225,21 +225,21 @@ class State:
         column; a copy (a restart, :meth:`continued`) is put back in that order.
         """
         npair = self.pj.shape[0]
-        for name, k in (("hs", 3), ("pF", 3), ("pC", 3), ("pl", 2)):
+        for name, k in (("hs", 3), ("pF", 3), ("pti", 3), ("ptj", 3)):
             arr = getattr(self, name)
             if arr is None or arr.shape != (npair, k):
                 setattr(self, name, np.zeros((npair, k), order="F"))
             elif not arr.flags.f_contiguous:
                 setattr(self, name, np.asfortranarray(arr))
-        return self.hs.T, self.pF.T, self.pC.T, self.pl.T
+        return self.hs.T, self.pF.T, self.pti.T, self.ptj.T
 
     def _kernel(self, nsteps: int, evaluate: bool = False) -> int:
-        hs, pF, pC, pl = self._pair_components()
+        hs, pF, pti, ptj = self._pair_components()
         return engine.kernel(self.n)(
             nsteps, self.x, self.v, self.w, self.f, self.t, self.disp,
             self.r, self.m, self.inv_m, self.inv_i,
-            self.pi, self.pj, self.row_ptr, self.slab_ptr, self.slab_members,
-            hs, self.hd, pF, pC, pl, self.pfn, self.parea,
+            self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_pair,
+            hs, self.hd, pF, pti, ptj, self.pfn, self.parea,
             self.ws, self.wd, self.wfn, self.par, self.box, self.guard, self.info, evaluate,
         )
 
