@@ -527,3 +527,23 @@ def test_pair_outputs_are_those_of_the_current_state_after_any_advance(cylinder)
                                            atol=1e-12 * scale, err_msg=f"{k} {name}")
     assert st.rebuilds > rebuilds + 3  # rebuilds happened along the way
     assert touching > 12  # and contacts
+
+
+# --------------------------------------------------------------------------- degenerate input
+@pytest.mark.parametrize("serial", [True, False], ids=["serial", "parallel"])
+def test_coincident_spheres_are_reported_as_a_blow_up(serial, monkeypatch):
+    """Two spheres at one point have no contact normal: the compiled loops divide by zero
+    without raising (so that they vectorise), and the non-finite result is reported as a
+    blow-up that names a particle, not as a bare ZeroDivisionError."""
+    from ipsdem.state import BlowUpError
+
+    monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES", 10**9 if serial else 0,
+                        raising=False)
+    par = make_par()
+    box = make_box()
+    x = np.array([[5.0, 5.0, 5.0], [5.0, 5.0, 5.0], [9.0, 9.0, 9.0]])
+    st = State.create(x, np.ones(3), RHO, par, box)
+    assert not np.all(np.isfinite(st.f[:2]))
+    with pytest.raises(BlowUpError) as info:
+        st.advance(5)
+    assert info.value.particle in (0, 1)
