@@ -19,7 +19,7 @@ loop at every size); each size's figure is also given relative to the
 4,500-sphere one of the same run and thread count (4,500 is always measured).
 
 Memory: for each size a child process imports ipsdem, compiles (or loads)
-the loop on a tiny system, reads the system's positions and radii (handed
+both loops on a tiny system (and so starts the parallel loop's threads), reads the system's positions and radii (handed
 over in a file), then
 records its resident set (VmRSS) and resets its peak (VmHWM, via
 ``/proc/self/clear_refs``); it then builds the state, advances it and forces
@@ -101,11 +101,24 @@ def _maxrss() -> int:
 
 
 def _warm(threads: int) -> None:
-    """Compile (or load) the loops this run uses, on a tiny system."""
+    """Compile (or load) both loops on a tiny system, and start the parallel one's threads.
+
+    The parallel loop serves every system from ``engine.PARALLEL_MIN_PARTICLES``
+    spheres on, on any thread count; its first call starts the threading
+    layer's pool, a fixed cost that is no part of the memory per sphere.
+    """
+    from ipsdem import engine
+
     set_threads(threads)
-    st = make_state(lattice_packing(4, 4, 4))
-    st.advance(3)
-    st.rebuild()
+    saved = engine.PARALLEL_MIN_PARTICLES
+    try:
+        for threshold in (10**9, 0):  # the serial loop, then the parallel one
+            engine.PARALLEL_MIN_PARTICLES = threshold
+            st = make_state(lattice_packing(4, 4, 4))
+            st.advance(3)
+            st.rebuild()
+    finally:
+        engine.PARALLEL_MIN_PARTICLES = saved
 
 
 def memory_child(path: str, threads: int, steps: int) -> dict:

@@ -213,10 +213,11 @@ def carry_history(old_keys, old_s, old_delta, pi, pj, ids, n):
 
     ``old_keys`` (sorted) are canonical keys (see :func:`canonical_keys`) and
     ``old_s`` the tangential springs in canonical orientation.  Pairs new to
-    the list start with zero history.
+    the list start with zero history.  The springs come back as (P, 3) stored
+    column by column, the layout the step reads.
     """
     npair = pi.shape[0]
-    s = np.zeros((npair, 3))
+    s = np.zeros((3, npair))
     delta = np.zeros(npair)
     nold = old_keys.shape[0]
     for k in prange(npair):
@@ -226,11 +227,11 @@ def carry_history(old_keys, old_s, old_delta, pi, pj, ids, n):
         flip = 1.0 if a < b else -1.0
         q = np.searchsorted(old_keys, key)
         if q < nold and old_keys[q] == key:
-            s[k, 0] = flip * old_s[q, 0]
-            s[k, 1] = flip * old_s[q, 1]
-            s[k, 2] = flip * old_s[q, 2]
+            s[0, k] = flip * old_s[q, 0]
+            s[1, k] = flip * old_s[q, 1]
+            s[2, k] = flip * old_s[q, 2]
             delta[k] = old_delta[q]
-    return s, delta
+    return s.T, delta
 
 
 @njit(cache=True)

@@ -187,7 +187,7 @@ class State:
         if carry and self.pi is not None:
             hs, hd = carry_history(*old, pi, pj, self.ids, self.n)
         else:
-            hs = np.zeros((len(pi), 3))
+            hs = np.zeros((len(pi), 3), order="F")
             hd = np.zeros(len(pi))
         self.pi, self.pj = pi, pj
         self.row_ptr, self.col_ptr, self.col_pair = row_ptr, col_ptr, col_pair
