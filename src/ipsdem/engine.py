@@ -425,8 +425,9 @@ class _NoAliasCompiler(Compiler):
     """
 
     def __init__(self, typingctx, targetctx, library, args, return_type, flags, locals):
-        flags = flags.copy()
-        flags.noalias = True
+        if hasattr(type(flags), "noalias"):  # a numba without the option compiles plainly
+            flags = flags.copy()
+            flags.noalias = True
         super().__init__(typingctx, targetctx, library, args, return_type, flags, locals)
 
 
