@@ -7,7 +7,7 @@ more than half the skin) or when the state blows up.  One step, in order:
 1. half kick and drift (velocity Verlet, translation and rotation), periodic
    wrap; the top plane moves by its velocity;
 2. pair pass (:func:`_pair_pass`): every listed pair on its own, its force,
-   torque arms, area and history (:func:`ipsdem.forces.pair_force`), into
+   torque parts, area and history (:func:`ipsdem.forces.pair_force`), into
    per-pair arrays; the loop computes several pairs at once in vector
    registers;
 3. particle pass: its forces summed over the pairs of its row and then over
