@@ -191,13 +191,12 @@ class State:
             hd = np.zeros(len(pi))
         self.pi, self.pj = pi, pj
         self.row_ptr, self.col_ptr, self.col_pair = row_ptr, col_ptr, col_pair
-        self.hs, self.hd = np.asfortranarray(hs), hd
+        self.hs, self.hd = hs, hd
         npair = len(pi)
         self.pF = np.zeros((npair, 3), order="F")
         self.pfn = np.zeros(npair)
         self.parea = np.zeros(npair)
-        self.pti = np.zeros((npair, 3), order="F")
-        self.ptj = np.zeros((npair, 3), order="F")
+        self.pti = self.ptj = None  # scratch: sized by _pair_components
         self.disp = np.zeros((self.n, 3))
         self.rebuilds += 1
         self.info[engine.INFO_REBUILD] = 0.0
