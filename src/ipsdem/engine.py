@@ -8,8 +8,9 @@ more than half the skin) or when the state blows up.  One step, in order:
    wrap; the top plane moves by its velocity;
 2. pair pass (:func:`_pair_pass`): every listed pair on its own, its force,
    torque parts, area and history (:func:`ipsdem.forces.pair_force`), into
-   per-pair arrays; the loop computes several pairs at once in vector
-   registers;
+   per-pair arrays.  In pieces of the list: a loop of scalar loads gathers the
+   pairs' inputs from the spheres' packed records (:func:`_pack`) into a small
+   buffer, then a loop computes several pairs at once in vector registers;
 3. particle pass: its forces summed over the pairs of its row and then over
    the pairs it is the partner in (see :mod:`ipsdem.neighbors`), its wall
    contacts (:func:`ipsdem.forces.wall_force`), gravity, damping, then the
@@ -128,21 +129,46 @@ def _servo(box, info):
 
 
 @njit(cache=True, inline="always")
-def _kick_drift(i, x, v, w, f, t, disp, inv_m, inv_i, half, dt, periodic, lx, ly, lim2):
-    """First half kick and drift of particle ``i``; 1 if it has now moved more than half
-    the skin since the last rebuild, else 0."""
+def _kick_drift(i, x, v, w, q, f0, f1, f2, t0, t1, t2, disp, inv_m, inv_i, half, dt, periodic,
+                lx, ly, lim2):
+    """First half kick (force ``f``, torque ``t``) and drift of particle ``i``, copied into
+    its packed record ``q``; 1 if it has now moved more than half the skin since the last
+    rebuild, else 0."""
+    v[i, 0] += half * f0 * inv_m[i]
+    v[i, 1] += half * f1 * inv_m[i]
+    v[i, 2] += half * f2 * inv_m[i]
+    w[i, 0] += half * t0 * inv_i[i]
+    w[i, 1] += half * t1 * inv_i[i]
+    w[i, 2] += half * t2 * inv_i[i]
     for d in range(3):
-        v[i, d] += half * f[i, d] * inv_m[i]
-        w[i, d] += half * t[i, d] * inv_i[i]
         dd = v[i, d] * dt
         x[i, d] += dd
         disp[i, d] += dd
     if periodic:
         x[i, 0] = wrap(x[i, 0], lx)
         x[i, 1] = wrap(x[i, 1], ly)
+    _pack(i, q, x, v, w)
     if disp[i, 0] ** 2 + disp[i, 1] ** 2 + disp[i, 2] ** 2 > lim2:
         return 1
     return 0
+
+
+#: a sphere's packed record (:func:`_pack`): x (3), r, v (3), a gap, w (3), a gap: its
+#: two cache lines are all the pair gather reads of it
+PACKED = 16
+Q_X = 0
+Q_R = 3
+Q_V = 4
+Q_W = 8
+
+
+@njit(cache=True, inline="always")
+def _pack(i, q, x, v, w):
+    """Copy particle ``i``'s position, velocity and spin into its packed record."""
+    for d in range(3):
+        q[i, Q_X + d] = x[i, d]
+        q[i, Q_V + d] = v[i, d]
+        q[i, Q_W + d] = w[i, d]
 
 
 @njit(cache=True, inline="always")
@@ -166,29 +192,69 @@ def _wall_geometry(slot, x0, x1, x2, zbot, ztop, vtop, rcyl):
     return rcyl - rho, -x0 / rho, -x1 / rho, 0.0, 0.0
 
 
-def _pair_pass(pi, pj, x, v, w, r, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
-               hist_dt, rescale, periodic, lx, ly, evaluate):
-    """Every listed pair on its own: its force on the owner ``pF``, the parts ``l_i n x Ft``
-    ``pti`` and ``l_j n x Ft`` ``ptj`` of the two torques (each sphere's torque is minus
-    the sum of its parts), normal force and area, and (unless ``evaluate``) its new
-    history.
+#: pairs per piece of the pair pass: a thread's gathered inputs for a piece (``NGATHER`` x
+#: ``PIECE`` doubles) stay in its fastest caches between the two loops
+PIECE = 2048
+#: padding of each row of the gathered inputs: rows a multiple of 4 KiB apart would all fall
+#: into the same cache sets (measured 6x slower)
+PIECE_PAD = 8
+#: inputs of a pair gathered from its two spheres: ``d = x_i - x_j`` (3), ``r_i``,
+#: ``r_j``, ``v_i - v_j`` (3), ``w_i`` (3), ``w_j`` (3)
+NGATHER = 14
+
+
+def _pair_gather(k0, k1, pi, pj, q, g):
+    """Gather the inputs of pairs ``k0 <= k < k1`` from their spheres' packed records ``q``
+    into ``g[:, k - k0]``.
+
+    Compiled without the no-alias flag, so that it stays a loop of scalar loads:
+    on the machines measured these beat the vector gather instructions the
+    compiler would otherwise use (see ``benchmarks/RESULTS.md``).
+    """
+    for k in range(k0, k1):
+        i = pi[k]
+        j = pj[k]
+        c = k - k0
+        g[0, c] = q[i, Q_X] - q[j, Q_X]
+        g[1, c] = q[i, Q_X + 1] - q[j, Q_X + 1]
+        g[2, c] = q[i, Q_X + 2] - q[j, Q_X + 2]
+        g[3, c] = q[i, Q_R]
+        g[4, c] = q[j, Q_R]
+        g[5, c] = q[i, Q_V] - q[j, Q_V]
+        g[6, c] = q[i, Q_V + 1] - q[j, Q_V + 1]
+        g[7, c] = q[i, Q_V + 2] - q[j, Q_V + 2]
+        g[8, c] = q[i, Q_W]
+        g[9, c] = q[i, Q_W + 1]
+        g[10, c] = q[i, Q_W + 2]
+        g[11, c] = q[j, Q_W]
+        g[12, c] = q[j, Q_W + 1]
+        g[13, c] = q[j, Q_W + 2]
+
+
+def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z, hist_dt,
+                  rescale, periodic, lx, ly, evaluate, last):
+    """Pairs ``k0 <= k < k1`` on their own, from their gathered inputs ``g``: the force on
+    the owner ``pF``, the parts ``l_i n x Ft`` ``pti`` and ``l_j n x Ft`` ``ptj`` of the
+    two torques (each sphere's torque is minus the sum of its parts), the normal force,
+    (on the ``last`` step only: nothing else reads it) the area, and (unless
+    ``evaluate``) the new history.
 
     The arrays are (k, P), one component per row, so that the compiled loop
     computes several pairs at once in vector registers.
     """
-    npair = pj.shape[0]
-    for k in prange(npair):
-        i = pi[k]
-        j = pj[k]
-        d0 = x[i, 0] - x[j, 0]
-        d1 = x[i, 1] - x[j, 1]
-        d2 = x[i, 2] - x[j, 2]
+    base = np.uint64(k0)
+    for q in range(k1 - k0):
+        # an unsigned index: no wrap-around code for negative indices, which would stop
+        # the compiler from loading and storing several pairs at once
+        k = base + np.uint64(q)
+        d0 = g[0, q]
+        d1 = g[1, q]
         if periodic:
             d0 = wrapped_image(d0, lx)
             d1 = wrapped_image(d1, ly)
         (touch, fn, F0, F1, F2, C0, C1, C2, li, lj, area, s0, s1, s2, dl) = pair_force(
-            d0, d1, d2, r[i], r[j], v[i, 0], v[i, 1], v[i, 2], v[j, 0], v[j, 1], v[j, 2],
-            w[i, 0], w[i, 1], w[i, 2], w[j, 0], w[j, 1], w[j, 2],
+            d0, d1, g[2, q], g[3, q], g[4, q], g[5, q], g[6, q], g[7, q],
+            g[8, q], g[9, q], g[10, q], g[11, q], g[12, q], g[13, q],
             hs[0, k], hs[1, k], hs[2, k], hd[k], kn, ks, mu, law, c, z, hist_dt, rescale)
         if not evaluate:
             hs[0, k] = s0
@@ -205,11 +271,29 @@ def _pair_pass(pi, pj, x, v, w, r, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu,
         ptj[1, k] = lj * C1
         ptj[2, k] = lj * C2
         pfn[k] = fn
-        parea[k] = area
+        if last:
+            parea[k] = area
 
 
-def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
-            pi, pj, row_ptr, col_ptr, col_pair, hs, hd, pF, pti, ptj, pfn, parea,
+def _pair_pass(pi, pj, q, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
+               hist_dt, rescale, periodic, lx, ly, evaluate, last):
+    """Every listed pair on its own (:func:`_pair_compute`), in pieces of ``PIECE`` pairs
+    whose inputs are first gathered (:func:`_pair_gather`); ``g`` (T, NGATHER, PIECE)
+    holds one piece for each of the ``T`` threads, which share the list equally (rows
+    ``PIECE + PIECE_PAD`` long)."""
+    npair = pj.shape[0]
+    nt = g.shape[0]
+    for t in prange(nt):
+        gt = g[t]
+        for k0 in range((t * npair) // nt, ((t + 1) * npair) // nt, PIECE):
+            k1 = min(k0 + PIECE, ((t + 1) * npair) // nt)
+            _pair_gather(k0, k1, pi, pj, q, gt)
+            _pair_compute(k0, k1, gt, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
+                          hist_dt, rescale, periodic, lx, ly, evaluate, last)
+
+
+def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
+            pi, pj, row_ptr, col_ptr, col_pair, g, hs, hd, pF, pti, ptj, pfn, parea,
             ws, wd, wfn, par, box, guard, info, evaluate):
     """Advance up to ``nsteps`` steps; return the number of steps taken.
 
@@ -220,11 +304,12 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
 
     Arrays: positions ``x``, velocities ``v``, angular velocities ``w``,
     forces ``f`` and torques ``t`` (N, 3); ``disp`` (N, 3) displacement since
-    the last rebuild; ``r``, ``m``, ``inv_m``, ``inv_i`` (N,).  The list as
+    the last rebuild; ``r``, ``m``, ``inv_m``, ``inv_i`` (N,); ``pk`` (N, PACKED)
+    scratch for the spheres' packed records.  The list as
     built by :func:`ipsdem.neighbors.build_pairs` (owners ``pi``, partners
     ``pj``, rows ``row_ptr``, the transposed index ``col_ptr``, ``col_pair``), with
     history ``hs`` (3, P) tangential displacement and ``hd`` (P,) dissolved
-    overlap; the pair arrays ``pF`` (3, P: force on the owner), ``pti`` and
+    overlap; ``g`` scratch for the pair pass (see :func:`_pair_pass`); the pair arrays ``pF`` (3, P: force on the owner), ``pti`` and
     ``ptj`` (3, P: ``l_i n x Ft`` and ``l_j n x Ft``), ``pfn`` and ``parea`` (P,)
     hold the last step's values.  Wall-contact history
     ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par``
@@ -262,6 +347,10 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
     zbot = box[ZBOT]
     if nsteps <= 0 and not evaluate:
         return 0
+    # the packed records from the arrays, which may have changed since the last call
+    for i in prange(n):
+        pk[i, Q_R] = r[i]
+        _pack(i, pk, x, v, w)
     # a call that returned for a rebuild has done the next step's half kick and drift
     drifted = info[INFO_DRIFTED] != 0.0 and not evaluate
     if not evaluate:
@@ -271,7 +360,8 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
             moved = 0  # particles that have moved more than half the skin since the rebuild
             if not evaluate and not drifted:
                 for i in prange(n):
-                    moved += _kick_drift(i, x, v, w, f, t, disp, inv_m, inv_i, half, dt,
+                    moved += _kick_drift(i, x, v, w, pk, f[i, 0], f[i, 1], f[i, 2], t[i, 0],
+                                         t[i, 1], t[i, 2], disp, inv_m, inv_i, half, dt,
                                          periodic, lx, ly, lim2)
                 box[ZTOP] += box[VTOP] * dt
                 if moved > 0:  # rebuild before computing forces
@@ -283,8 +373,8 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
         vtop = box[VTOP]
         # pair pass: each pair on its own (a compiled function of its own, so that the
         # compiler vectorises it)
-        _pair_pass(pi, pj, x, v, w, r, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
-                   hist_dt, rescale, periodic, lx, ly, evaluate)
+        _pair_pass(pi, pj, pk, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
+                   hist_dt, rescale, periodic, lx, ly, evaluate, last)
         # particle pass: walls, gravity, damping, second half kick; then, but for the
         # last step, the next step's first half kick and drift
         bad = 0  # particles too fast, not finite, or overlapping too much
@@ -339,7 +429,8 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
                 t0 += b0
                 t1 += b1
                 t2 += b2
-            f2 -= m[i] * gravity
+            if gravity != 0.0:
+                f2 -= m[i] * gravity
             if alpha > 0.0:
                 f0 = local_damping(f0, v[i, 0], alpha)
                 f1 = local_damping(f1, v[i, 1], alpha)
@@ -349,12 +440,13 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
                 t2 = local_damping(t2, w[i, 2], alpha)
             ratio = max(fnmax / kn, wmax / kwn) / ri
             guard[i] = ratio
-            f[i, 0] = f0
-            f[i, 1] = f1
-            f[i, 2] = f2
-            t[i, 0] = t0
-            t[i, 1] = t1
-            t[i, 2] = t2
+            if last:  # else only the next half kick needs them, and it comes below
+                f[i, 0] = f0
+                f[i, 1] = f1
+                f[i, 2] = f2
+                t[i, 0] = t0
+                t[i, 1] = t1
+                t[i, 2] = t2
             if not evaluate:
                 v[i, 0] += half * f0 * inv_m[i]
                 v[i, 1] += half * f1 * inv_m[i]
@@ -365,8 +457,8 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i,
                 if not _speed_ok(v, x, i, vmax2) or ratio > omax:
                     bad += 1  # left as it is, for the report
                 elif not last:  # the next step's half kick and drift
-                    moved += _kick_drift(i, x, v, w, f, t, disp, inv_m, inv_i, half, dt,
-                                         periodic, lx, ly, lim2)
+                    moved += _kick_drift(i, x, v, w, pk, f0, f1, f2, t0, t1, t2, disp, inv_m,
+                                         inv_i, half, dt, periodic, lx, ly, lim2)
         _measure_walls(wfn, box)
         if evaluate:
             return 0
@@ -437,10 +529,12 @@ _servo = njit(cache=True, inline="always")(_servo)
 # and the results would depend on the number of threads
 # error_model="numpy": a division by zero gives inf or NaN (which the blow-up check
 # reports) instead of raising, so that the loop has no branch out of it and vectorises
-_pair_pass_serial = njit(cache=True, error_model="numpy", pipeline_class=_NoAliasCompiler)(
-    _variant(_pair_pass, "_serial"))
-_pair_pass_parallel = njit(cache=True, parallel=True, error_model="numpy",
-                           pipeline_class=_NoAliasCompiler)(_variant(_pair_pass, "_parallel"))
+_pair_gather = njit(cache=True, error_model="numpy")(_pair_gather)
+_pair_compute = njit(cache=True, error_model="numpy", pipeline_class=_NoAliasCompiler)(
+    _pair_compute)
+_pair_pass_serial = njit(cache=True, error_model="numpy")(_variant(_pair_pass, "_serial"))
+_pair_pass_parallel = njit(cache=True, parallel=True, error_model="numpy")(
+    _variant(_pair_pass, "_parallel"))
 advance_serial = njit(cache=True, error_model="numpy", pipeline_class=_NoAliasCompiler)(
     _variant(advance, "_serial", _pair_pass=_pair_pass_serial))
 advance_parallel = njit(cache=True, parallel=True, error_model="numpy",

@@ -31,9 +31,10 @@ from ipsdem.contact import (
 
 
 @njit(cache=True, inline="always")
-def pair_force(d0, d1, d2, ri, rj, vi0, vi1, vi2, vj0, vj1, vj2, wi0, wi1, wi2, wj0, wj1, wj2,
+def pair_force(d0, d1, d2, ri, rj, u0, u1, u2, wi0, wi1, wi2, wj0, wj1, wj2,
                s0, s1, s2, delta, kn, ks, mu, law, c, z, dt, rescale):
-    """One sphere-sphere contact, separation ``d = x_i - x_j`` (minimum image).
+    """One sphere-sphere contact, separation ``d = x_i - x_j`` (minimum image), relative
+    velocity of the centres ``u = v_i - v_j``, angular velocities ``w_i``, ``w_j``.
 
     ``s`` is the contact's tangential displacement and ``delta`` its dissolved
     overlap (its history); ``dt`` the step over which the history advances
@@ -61,9 +62,9 @@ def pair_force(d0, d1, d2, ri, rj, vi0, vi1, vi2, vj0, vj1, vj2, wi0, wi1, wi2, 
     wr0 = li * wi0 + lj * wj0
     wr1 = li * wi1 + lj * wj1
     wr2 = li * wi2 + lj * wj2
-    vc0 = vi0 - vj0 - (wr1 * nz - wr2 * ny)
-    vc1 = vi1 - vj1 - (wr2 * nx - wr0 * nz)
-    vc2 = vi2 - vj2 - (wr0 * ny - wr1 * nx)
+    vc0 = u0 - (wr1 * nz - wr2 * ny)
+    vc1 = u1 - (wr2 * nx - wr0 * nz)
+    vc2 = u2 - (wr0 * ny - wr1 * nx)
     vn = vc0 * nx + vc1 * ny + vc2 * nz
     s0, s1, s2, t0, t1, t2 = tangential_spring(
         s0, s1, s2, nx, ny, nz, vc0 - vn * nx, vc1 - vn * ny, vc2 - vn * nz, dt, ks, mu * fn,

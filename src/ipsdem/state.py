@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from ipsdem import engine
@@ -85,6 +86,10 @@ class State:
     # scratch of the pair pass, not saved: the torque parts l_i n x Ft and l_j n x Ft (P, 3)
     pti: np.ndarray = field(default=None, metadata={"scratch": True})
     ptj: np.ndarray = field(default=None, metadata={"scratch": True})
+    # and each thread's gathered inputs of one piece of the list (T, NGATHER, PIECE)
+    gather: np.ndarray = field(default=None, metadata={"scratch": True})
+    # each sphere's x, r, v and w packed together for the pair pass (N, engine.PACKED)
+    packed: np.ndarray = field(default=None, metadata={"scratch": True})
     # wall-contact history, one slot per wall
     ws: np.ndarray = None
     wd: np.ndarray = None
@@ -232,13 +237,24 @@ class State:
                 setattr(self, name, np.asfortranarray(arr))
         return self.hs.T, self.pF.T, self.pti.T, self.ptj.T
 
+    def _gather_buffer(self, loop) -> np.ndarray:
+        """The pair pass's scratch for the gathered inputs: one piece for each thread."""
+        nt = numba.get_num_threads() if loop is engine.advance_parallel else 1
+        shape = (nt, engine.NGATHER, engine.PIECE + engine.PIECE_PAD)
+        if self.gather is None or self.gather.shape != shape:
+            self.gather = np.zeros(shape)
+        return self.gather
+
     def _kernel(self, nsteps: int, evaluate: bool = False) -> int:
         hs, pF, pti, ptj = self._pair_components()
-        return engine.kernel(self.n)(
+        loop = engine.kernel(self.n)
+        if self.packed is None or self.packed.shape != (self.n, engine.PACKED):
+            self.packed = np.zeros((self.n, engine.PACKED))
+        return loop(
             nsteps, self.x, self.v, self.w, self.f, self.t, self.disp,
-            self.r, self.m, self.inv_m, self.inv_i,
+            self.r, self.m, self.inv_m, self.inv_i, self.packed,
             self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_pair,
-            hs, self.hd, pF, pti, ptj, self.pfn, self.parea,
+            self._gather_buffer(loop), hs, self.hd, pF, pti, ptj, self.pfn, self.parea,
             self.ws, self.wd, self.wfn, self.par, self.box, self.guard, self.info, evaluate,
         )
 
