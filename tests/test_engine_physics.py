@@ -529,6 +529,80 @@ def test_pair_outputs_are_those_of_the_current_state_after_any_advance(cylinder)
     assert touching > 12  # and contacts
 
 
+def _lattice_state(seed):
+    """A jostled simple cubic lattice of overlapping spheres with random velocities and
+    spins: several pieces of the pair pass (``engine.PIECE`` pairs each) of contacts."""
+    rng = np.random.default_rng(seed)
+    nx, nz, a = 14, 12, 1.96
+    g = np.arange(nx) * a
+    x = np.stack(np.meshgrid(g, g, np.arange(nz) * a + 1.0, indexing="ij"), -1).reshape(-1, 3)
+    x += rng.uniform(-0.01, 0.01, x.shape)
+    n = len(x)
+    r = rng.uniform(0.99, 1.01, n)
+    par = make_par(mu=0.4, dt_factor=50.0, r_ref=1.0)
+    box = make_box(lx=nx * a, ly=nx * a, zbot=0.0, ztop=nz * a)
+    return State.create(x, r, RHO, par, box, v=rng.normal(0.0, 0.01, (n, 3)),
+                        w=rng.normal(0.0, 0.01, (n, 3)))
+
+
+@pytest.mark.parametrize("serial", [True, False], ids=["serial", "parallel-2"])
+def test_pieced_pair_pass_matches_the_contact_law_pair_by_pair(serial, monkeypatch):
+    """The pair pass gathers each piece of the list into a buffer and computes it there
+    (``engine._pair_pass``); every pair's force, normal force and area must be those of
+    :func:`ipsdem.forces.pair_force` on that pair's spheres, exactly, across the pieces'
+    and the threads' boundaries."""
+    from ipsdem.forces import pair_force
+    from ipsdem.space import wrapped_image
+
+    monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES", 10**9 if serial else 0,
+                        raising=False)
+    old = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1 if serial else min(2, numba.config.NUMBA_NUM_THREADS))
+        st = _lattice_state(4)
+        st.advance(20)  # tangential springs and rebuilt lists
+        st.evaluate()
+    finally:
+        numba.set_num_threads(old)
+    npair = len(st.pj)
+    assert npair > 3 * engine.PIECE
+    touching = 0
+    par = st.par
+    for k in range(npair):
+        i, j = st.pi[k], st.pj[k]
+        d = st.x[i] - st.x[j]
+        d0 = wrapped_image(d[0], st.box[P.LX])
+        d1 = wrapped_image(d[1], st.box[P.LY])
+        u = st.v[i] - st.v[j]
+        out = pair_force(d0, d1, d[2], st.r[i], st.r[j], u[0], u[1], u[2], *st.w[i], *st.w[j],
+                         *st.hs[k], st.hd[k], par[P.KN], par[P.KS], par[P.MU],
+                         int(par[P.PS_LAW]), par[P.PS_C], par[P.PS_Z], 0.0,
+                         int(par[P.ROTATION]) == P.ROTATE_RESCALE)
+        touching += out[0] > 0
+        assert out[1] == st.pfn[k], k  # exact
+        assert (out[2], out[3], out[4]) == tuple(st.pF[k]), k
+        assert out[10] == st.parea[k], k
+    assert touching > npair // 2
+
+
+@pytest.mark.usefixtures("one_thread")
+def test_forces_after_an_advance_are_those_of_its_last_step():
+    """The loop stores forces and torques on a call's last step only (between steps they
+    pass straight to the next half kick): after any ``advance`` they must be the current
+    state's, as ``evaluate`` gives them (to round-off: its springs are projected once
+    more; no damping here, which would see other velocities)."""
+    st = _lattice_state(5)
+    for k in (1, 2, 3, 7, 40):
+        st.advance(k)
+        before = {"f": st.f.copy(), "t": st.t.copy()}
+        st.evaluate()
+        for name, arr in before.items():
+            scale = np.abs(arr).max()
+            assert scale > 0
+            np.testing.assert_allclose(getattr(st, name), arr, rtol=0, atol=1e-12 * scale,
+                                       err_msg=f"{k} {name}")
+
+
 # --------------------------------------------------------------------------- degenerate input
 @pytest.mark.parametrize("serial", [True, False], ids=["serial", "parallel"])
 def test_coincident_spheres_are_reported_as_a_blow_up(serial, monkeypatch):
