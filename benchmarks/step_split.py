@@ -1,6 +1,6 @@
 """Where one time step goes: the pair pass against the whole step, on the benchmark packing.
 
-    python benchmarks/step_split.py [--threads 1] [--steps 500] [--repeat 3]
+    python benchmarks/step_split.py [--threads 1] [--steps 500] [--repeat 3] [--tile K]
 
 The pair pass (``engine._pair_pass``, the compiled variant the step uses) is
 called on its own, on copies of the state's history so that the state is not
@@ -8,7 +8,9 @@ disturbed, and timed against whole steps of the same state in the same
 round; the rest (the particle pass, walls, integration, the servo) is the
 difference.  Pressure solution is on, as in ``throughput.py``.  Prints, per
 round, the time per step, the pair pass's share, ns per pair and ns per
-sphere for the rest (both times the number of threads: core time).
+sphere for the rest (both times the number of threads: core time).  ``--tile K``
+measures a K x K periodic tiling of the packing instead (as ``scaling.py``
+builds its large systems).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from common import make_state, reference_packing, set_threads
+from common import make_state, reference_packing, set_threads, tile
 
 
 def main() -> int:
@@ -24,6 +26,7 @@ def main() -> int:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--steps", type=int, default=500, help="steps (and pair passes) per round")
     ap.add_argument("--repeat", type=int, default=3, help="rounds")
+    ap.add_argument("--tile", type=int, default=1, help="K: a K x K tiling of the packing")
     args = ap.parse_args()
 
     from ipsdem import engine
@@ -31,7 +34,10 @@ def main() -> int:
     from ipsdem.params import ROTATE_RESCALE, ROTATION
 
     set_threads(args.threads)
-    st = make_state(reference_packing(quiet=True), pressure_solution=True)
+    packing = reference_packing(quiet=True)
+    if args.tile > 1:
+        packing = tile(packing, args.tile, args.tile)
+    st = make_state(packing, pressure_solution=True)
     st.advance(200)
     st.rebuild()
     st.advance(5)
