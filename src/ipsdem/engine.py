@@ -128,54 +128,74 @@ def _servo(box, info):
         box[VTOP] = 0.0
 
 
-@njit(cache=True, inline="always")
-def _kick_drift(i, x, v, w, q, f0, f1, f2, t0, t1, t2, disp, inv_m, inv_i, half, dt, periodic,
-                lx, ly, lim2):
-    """First half kick (force ``f``, torque ``t``) and drift of particle ``i``, copied into
-    its packed record ``q``; 1 if it has now moved more than half the skin since the last
-    rebuild, else 0."""
-    v[i, 0] += half * f0 * inv_m[i]
-    v[i, 1] += half * f1 * inv_m[i]
-    v[i, 2] += half * f2 * inv_m[i]
-    w[i, 0] += half * t0 * inv_i[i]
-    w[i, 1] += half * t1 * inv_i[i]
-    w[i, 2] += half * t2 * inv_i[i]
-    for d in range(3):
-        dd = v[i, d] * dt
-        x[i, d] += dd
-        disp[i, d] += dd
-    if periodic:
-        x[i, 0] = wrap(x[i, 0], lx)
-        x[i, 1] = wrap(x[i, 1], ly)
-    _pack(i, q, x, v, w)
-    if disp[i, 0] ** 2 + disp[i, 1] ** 2 + disp[i, 2] ** 2 > lim2:
-        return 1
-    return 0
-
-
-#: a sphere's packed record (:func:`_pack`): x (3), r, v (3), a gap, w (3), a gap: its
-#: two cache lines are all the pair gather reads of it
+#: a sphere's packed record, the loop's working copy of it during a call (the arrays are
+#: copied in at its start and out before it returns): x (3), r, v (3), 1/m, w (3), 1/I,
+#: the displacement since the last rebuild (3), m.  The pair gather reads its first
+#: eleven values; the particle pass touches the record's two cache lines and nothing else
+#: of the sphere but its wall contacts, guard and (on the last step) force and torque.
 PACKED = 16
 Q_X = 0
 Q_R = 3
 Q_V = 4
+Q_IM = 7
 Q_W = 8
+Q_II = 11
+Q_D = 12
+Q_M = 15
 
 
 @njit(cache=True, inline="always")
-def _pack(i, q, x, v, w):
-    """Copy particle ``i``'s position, velocity and spin into its packed record."""
+def _pack(i, q, x, v, w, disp, r, m, inv_m, inv_i):
+    """Particle ``i``'s packed record from the arrays."""
     for d in range(3):
         q[i, Q_X + d] = x[i, d]
         q[i, Q_V + d] = v[i, d]
         q[i, Q_W + d] = w[i, d]
+        q[i, Q_D + d] = disp[i, d]
+    q[i, Q_R] = r[i]
+    q[i, Q_IM] = inv_m[i]
+    q[i, Q_II] = inv_i[i]
+    q[i, Q_M] = m[i]
 
 
 @njit(cache=True, inline="always")
-def _speed_ok(v, x, i, vmax2):
+def _unpack(i, q, x, v, w, disp):
+    """Particle ``i``'s position, velocity, spin and displacement back into the arrays."""
+    for d in range(3):
+        x[i, d] = q[i, Q_X + d]
+        v[i, d] = q[i, Q_V + d]
+        w[i, d] = q[i, Q_W + d]
+        disp[i, d] = q[i, Q_D + d]
+
+
+@njit(cache=True, inline="always")
+def _kick_drift(i, q, f0, f1, f2, t0, t1, t2, half, dt, periodic, lx, ly, lim2):
+    """First half kick (force ``f``, torque ``t``) and drift of particle ``i`` (its packed
+    record ``q``); 1 if it has now moved more than half the skin since the last rebuild,
+    else 0."""
+    q[i, Q_V] += half * f0 * q[i, Q_IM]
+    q[i, Q_V + 1] += half * f1 * q[i, Q_IM]
+    q[i, Q_V + 2] += half * f2 * q[i, Q_IM]
+    q[i, Q_W] += half * t0 * q[i, Q_II]
+    q[i, Q_W + 1] += half * t1 * q[i, Q_II]
+    q[i, Q_W + 2] += half * t2 * q[i, Q_II]
+    for d in range(3):
+        dd = q[i, Q_V + d] * dt
+        q[i, Q_X + d] += dd
+        q[i, Q_D + d] += dd
+    if periodic:
+        q[i, Q_X] = wrap(q[i, Q_X], lx)
+        q[i, Q_X + 1] = wrap(q[i, Q_X + 1], ly)
+    if q[i, Q_D] ** 2 + q[i, Q_D + 1] ** 2 + q[i, Q_D + 2] ** 2 > lim2:
+        return 1
+    return 0
+
+
+@njit(cache=True, inline="always")
+def _speed_ok(q, i, vmax2):
     """Whether particle ``i`` is finite and within the speed limit."""
-    sp = v[i, 0] * v[i, 0] + v[i, 1] * v[i, 1] + v[i, 2] * v[i, 2]
-    return sp <= vmax2 and math.isfinite(x[i, 2])
+    sp = q[i, Q_V] * q[i, Q_V] + q[i, Q_V + 1] * q[i, Q_V + 1] + q[i, Q_V + 2] * q[i, Q_V + 2]
+    return sp <= vmax2 and math.isfinite(q[i, Q_X + 2])
 
 
 @njit(cache=True, inline="always")
@@ -292,6 +312,12 @@ def _pair_pass(pi, pj, q, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
                           hist_dt, rescale, periodic, lx, ly, evaluate, last)
 
 
+def _unpack_all(q, x, v, w, disp):
+    """Every particle's record back into the arrays (before the loop returns)."""
+    for i in prange(x.shape[0]):
+        _unpack(i, q, x, v, w, disp)
+
+
 def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
             pi, pj, row_ptr, col_ptr, col_pair, g, hs, hd, pF, pti, ptj, pfn, parea,
             ws, wd, wfn, par, box, guard, info, evaluate):
@@ -305,7 +331,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
     Arrays: positions ``x``, velocities ``v``, angular velocities ``w``,
     forces ``f`` and torques ``t`` (N, 3); ``disp`` (N, 3) displacement since
     the last rebuild; ``r``, ``m``, ``inv_m``, ``inv_i`` (N,); ``pk`` (N, PACKED)
-    scratch for the spheres' packed records.  The list as
+    scratch: the loop's working copy of the spheres (see ``PACKED``).  The list as
     built by :func:`ipsdem.neighbors.build_pairs` (owners ``pi``, partners
     ``pj``, rows ``row_ptr``, the transposed index ``col_ptr``, ``col_pair``), with
     history ``hs`` (3, P) tangential displacement and ``hd`` (P,) dissolved
@@ -349,8 +375,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
         return 0
     # the packed records from the arrays, which may have changed since the last call
     for i in prange(n):
-        pk[i, Q_R] = r[i]
-        _pack(i, pk, x, v, w)
+        _pack(i, pk, x, v, w, disp, r, m, inv_m, inv_i)
     # a call that returned for a rebuild has done the next step's half kick and drift
     drifted = info[INFO_DRIFTED] != 0.0 and not evaluate
     if not evaluate:
@@ -360,13 +385,13 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
             moved = 0  # particles that have moved more than half the skin since the rebuild
             if not evaluate and not drifted:
                 for i in prange(n):
-                    moved += _kick_drift(i, x, v, w, pk, f[i, 0], f[i, 1], f[i, 2], t[i, 0],
-                                         t[i, 1], t[i, 2], disp, inv_m, inv_i, half, dt,
-                                         periodic, lx, ly, lim2)
+                    moved += _kick_drift(i, pk, f[i, 0], f[i, 1], f[i, 2], t[i, 0], t[i, 1],
+                                         t[i, 2], half, dt, periodic, lx, ly, lim2)
                 box[ZTOP] += box[VTOP] * dt
                 if moved > 0:  # rebuild before computing forces
                     info[INFO_REBUILD] = 1.0
                     info[INFO_DRIFTED] = 1.0
+                    _unpack_all(pk, x, v, w, disp)
                     return step
         last = evaluate or step == nsteps - 1
         ztop = box[ZTOP]
@@ -405,15 +430,15 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
                 t1 -= ptj[1, k]
                 t2 -= ptj[2, k]
                 fnmax = max(fnmax, pfn[k])
-            ri = r[i]
+            ri = pk[i, Q_R]
             wmax = 0.0
             for slot in range(nwall):
-                h, nx, ny, nz, vz = _wall_geometry(slot, x[i, 0], x[i, 1], x[i, 2], zbot, ztop,
+                h, nx, ny, nz, vz = _wall_geometry(slot, pk[i, Q_X], pk[i, Q_X + 1], pk[i, Q_X + 2], zbot, ztop,
                                                    vtop, rcyl)
                 if h >= ri and wfn[i, slot] == 0.0 and wd[i, slot] == 0.0:
                     continue  # apart now and before: the history is zero and stays so
                 (fn, a0, a1, a2, b0, b1, b2, s0, s1, s2, dl) = wall_force(
-                    h, nx, ny, nz, ri, v[i, 0], v[i, 1], v[i, 2], w[i, 0], w[i, 1], w[i, 2], vz,
+                    h, nx, ny, nz, ri, pk[i, Q_V], pk[i, Q_V + 1], pk[i, Q_V + 2], pk[i, Q_W], pk[i, Q_W + 1], pk[i, Q_W + 2], vz,
                     ws[i, slot, 0], ws[i, slot, 1], ws[i, slot, 2], wd[i, slot],
                     kwn, kws, muw, wall_law, c, z, hist_dt, rescale)
                 if not evaluate:
@@ -430,14 +455,14 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
                 t1 += b1
                 t2 += b2
             if gravity != 0.0:
-                f2 -= m[i] * gravity
+                f2 -= pk[i, Q_M] * gravity
             if alpha > 0.0:
-                f0 = local_damping(f0, v[i, 0], alpha)
-                f1 = local_damping(f1, v[i, 1], alpha)
-                f2 = local_damping(f2, v[i, 2], alpha)
-                t0 = local_damping(t0, w[i, 0], alpha)
-                t1 = local_damping(t1, w[i, 1], alpha)
-                t2 = local_damping(t2, w[i, 2], alpha)
+                f0 = local_damping(f0, pk[i, Q_V], alpha)
+                f1 = local_damping(f1, pk[i, Q_V + 1], alpha)
+                f2 = local_damping(f2, pk[i, Q_V + 2], alpha)
+                t0 = local_damping(t0, pk[i, Q_W], alpha)
+                t1 = local_damping(t1, pk[i, Q_W + 1], alpha)
+                t2 = local_damping(t2, pk[i, Q_W + 2], alpha)
             ratio = max(fnmax / kn, wmax / kwn) / ri
             guard[i] = ratio
             if last:  # else only the next half kick needs them, and it comes below
@@ -448,39 +473,43 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
                 t[i, 1] = t1
                 t[i, 2] = t2
             if not evaluate:
-                v[i, 0] += half * f0 * inv_m[i]
-                v[i, 1] += half * f1 * inv_m[i]
-                v[i, 2] += half * f2 * inv_m[i]
-                w[i, 0] += half * t0 * inv_i[i]
-                w[i, 1] += half * t1 * inv_i[i]
-                w[i, 2] += half * t2 * inv_i[i]
-                if not _speed_ok(v, x, i, vmax2) or ratio > omax:
+                pk[i, Q_V] += half * f0 * pk[i, Q_IM]
+                pk[i, Q_V + 1] += half * f1 * pk[i, Q_IM]
+                pk[i, Q_V + 2] += half * f2 * pk[i, Q_IM]
+                pk[i, Q_W] += half * t0 * pk[i, Q_II]
+                pk[i, Q_W + 1] += half * t1 * pk[i, Q_II]
+                pk[i, Q_W + 2] += half * t2 * pk[i, Q_II]
+                if not _speed_ok(pk, i, vmax2) or ratio > omax:
                     bad += 1  # left as it is, for the report
                 elif not last:  # the next step's half kick and drift
-                    moved += _kick_drift(i, x, v, w, pk, f0, f1, f2, t0, t1, t2, disp, inv_m,
-                                         inv_i, half, dt, periodic, lx, ly, lim2)
+                    moved += _kick_drift(i, pk, f0, f1, f2, t0, t1, t2, half, dt, periodic, lx,
+                                         ly, lim2)
         _measure_walls(wfn, box)
         if evaluate:
             return 0
         _servo(box, info)
         if bad > 0:
             for i in range(n):
-                if not _speed_ok(v, x, i, vmax2):
+                if not _speed_ok(pk, i, vmax2):
                     info[INFO_BLOWUP] = 1.0
                     info[INFO_PARTICLE] = i
                     info[INFO_STEP] = step
+                    _unpack_all(pk, x, v, w, disp)
                     return step + 1
                 if guard[i] > omax:
                     info[INFO_BLOWUP] = 2.0
                     info[INFO_PARTICLE] = i
                     info[INFO_STEP] = step
+                    _unpack_all(pk, x, v, w, disp)
                     return step + 1
         if not last:
             box[ZTOP] += box[VTOP] * dt
             if moved > 0:  # drifted already: rebuild before computing forces
                 info[INFO_REBUILD] = 1.0
                 info[INFO_DRIFTED] = 1.0
+                _unpack_all(pk, x, v, w, disp)
                 return step + 1
+    _unpack_all(pk, x, v, w, disp)
     return nsteps
 
 
@@ -524,6 +553,7 @@ class _NoAliasCompiler(Compiler):
 
 
 _measure_walls = njit(cache=True, inline="always")(_measure_walls)
+_unpack_all = njit(cache=True, inline="always")(_unpack_all)
 _servo = njit(cache=True, inline="always")(_servo)
 # no fastmath, not even fused multiply-adds: the two loops would then round differently
 # and the results would depend on the number of threads
