@@ -603,6 +603,30 @@ def test_forces_after_an_advance_are_those_of_its_last_step():
                                        err_msg=f"{k} {name}")
 
 
+@pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
+def test_bitwise_reproducible_across_threads_with_many_pieces(monkeypatch):
+    """On a system of several pieces of pairs and blocks of particles, which the threads
+    take one at a time in whatever order they come free, the serial loop and the parallel
+    one on 1 and 2 threads end bit for bit the same."""
+    old = numba.get_num_threads()
+    runs = []
+    try:
+        for loop, nthreads in (("serial", 1), ("parallel", 1), ("parallel", 2)):
+            monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES",
+                                0 if loop == "parallel" else 10**9, raising=False)
+            numba.set_num_threads(nthreads)
+            st = _lattice_state(6)
+            assert len(st.pj) > 3 * engine.PIECE and st.n > 3 * engine.PARTICLE_BLOCK
+            st.advance(60)
+            runs.append(st)
+    finally:
+        numba.set_num_threads(old)
+    for b in runs[1:]:
+        for name in ("x", "v", "w", "f", "t", "disp", "hs", "hd", "pF", "pfn", "parea", "wfn",
+                     "guard", "box"):
+            assert np.array_equal(getattr(runs[0], name), getattr(b, name)), name
+
+
 # --------------------------------------------------------------------------- degenerate input
 @pytest.mark.parametrize("serial", [True, False], ids=["serial", "parallel"])
 def test_coincident_spheres_are_reported_as_a_blow_up(serial, monkeypatch):
