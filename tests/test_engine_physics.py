@@ -605,9 +605,9 @@ def test_forces_after_an_advance_are_those_of_its_last_step():
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs 2 numba threads")
 def test_bitwise_reproducible_across_threads_with_many_pieces(monkeypatch):
-    """On a system of several pieces of pairs and blocks of particles, which the threads
-    take one at a time in whatever order they come free, the serial loop and the parallel
-    one on 1 and 2 threads end bit for bit the same."""
+    """On a system of several pieces of pairs (each thread's share of the list cut into
+    pieces, each gathered into the thread's buffer), the serial loop and the parallel one
+    on 1 and 2 threads end bit for bit the same."""
     old = numba.get_num_threads()
     runs = []
     try:
@@ -616,7 +616,7 @@ def test_bitwise_reproducible_across_threads_with_many_pieces(monkeypatch):
                                 0 if loop == "parallel" else 10**9, raising=False)
             numba.set_num_threads(nthreads)
             st = _lattice_state(6)
-            assert len(st.pj) > 3 * engine.PIECE and st.n > 3 * engine.PARTICLE_BLOCK
+            assert len(st.pj) > 3 * engine.PIECE
             st.advance(60)
             runs.append(st)
     finally:

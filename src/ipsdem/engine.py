@@ -18,19 +18,17 @@ more than half the skin) or when the state blows up.  One step, in order:
    drift;
 4. serial: wall stresses and the servo's new velocity.
 
-The parallel loop runs passes 1 to 3 with ``prange``, its threads taking pieces
-of pairs and blocks of particles one at a time (so that a core slowed by other
-work holds up no one).  Each pair is computed alone and each particle gathers
-its own forces, in an order set by the neighbour list alone, so the serial and
-parallel loops give the same result bit for bit, for any number of threads and
-whichever thread computes what.
+The parallel loop runs passes 1 to 3 with ``prange``.  Each pair is computed
+alone and each particle gathers its own forces, in an order set by the
+neighbour list alone, so the serial and parallel loops give the same result
+bit for bit, for any number of threads.
 """
 
 import math
 import types
 
 import numpy as np
-from numba import get_thread_id, njit, prange
+from numba import njit, prange
 from numba.core.compiler import Compiler
 
 from ipsdem.forces import local_damping, pair_force, wall_force
@@ -217,8 +215,6 @@ def _wall_geometry(slot, x0, x1, x2, zbot, ztop, vtop, rcyl):
 #: pairs per piece of the pair pass: a thread's gathered inputs for a piece (``NGATHER`` x
 #: ``PIECE`` doubles) stay in its fastest caches between the two loops
 PIECE = 2048
-#: particles per block of the particle pass (the unit the threads take one at a time)
-PARTICLE_BLOCK = 256
 #: padding of each row of the gathered inputs: rows a multiple of 4 KiB apart would all fall
 #: into the same cache sets (measured 6x slower)
 PIECE_PAD = 8
@@ -302,18 +298,18 @@ def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
 def _pair_pass(pi, pj, q, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
                hist_dt, rescale, periodic, lx, ly, evaluate, last):
     """Every listed pair on its own (:func:`_pair_compute`), in pieces of ``PIECE`` pairs
-    whose inputs are first gathered (:func:`_pair_gather`); ``g`` (T, NGATHER, PIECE +
-    PIECE_PAD) holds one piece for each of the ``T`` threads.  The threads take the pieces
-    one at a time (``State`` sets numba's chunk size to 1), each into its own row of ``g``.
-    """
+    whose inputs are first gathered (:func:`_pair_gather`); ``g`` (T, NGATHER, PIECE)
+    holds one piece for each of the ``T`` threads, which share the list equally (rows
+    ``PIECE + PIECE_PAD`` long)."""
     npair = pj.shape[0]
-    for b in prange((npair + PIECE - 1) // PIECE):
-        gt = g[get_thread_id()]
-        k0 = b * PIECE
-        k1 = min(k0 + PIECE, npair)
-        _pair_gather(k0, k1, pi, pj, q, gt)
-        _pair_compute(k0, k1, gt, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
-                      hist_dt, rescale, periodic, lx, ly, evaluate, last)
+    nt = g.shape[0]
+    for t in prange(nt):
+        gt = g[t]
+        for k0 in range((t * npair) // nt, ((t + 1) * npair) // nt, PIECE):
+            k1 = min(k0 + PIECE, ((t + 1) * npair) // nt)
+            _pair_gather(k0, k1, pi, pj, q, gt)
+            _pair_compute(k0, k1, gt, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
+                          hist_dt, rescale, periodic, lx, ly, evaluate, last)
 
 
 def _unpack_all(q, x, v, w, disp):
@@ -339,10 +335,10 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
     built by :func:`ipsdem.neighbors.build_pairs` (owners ``pi``, partners
     ``pj``, rows ``row_ptr``, the transposed index ``col_ptr``, ``col_pair``), with
     history ``hs`` (3, P) tangential displacement and ``hd`` (P,) dissolved
-    overlap; ``g`` scratch for the pair pass (see :func:`_pair_pass`); the pair
-    arrays ``pF`` (3, P: force on the owner), ``pti`` and ``ptj`` (3, P: ``l_i n x
-    Ft`` and ``l_j n x Ft``), ``pfn`` and ``parea`` (P,) hold the last step's values.
-    Wall-contact history ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par``
+    overlap; ``g`` scratch for the pair pass (see :func:`_pair_pass`); the pair arrays ``pF`` (3, P: force on the owner), ``pti`` and
+    ``ptj`` (3, P: ``l_i n x Ft`` and ``l_j n x Ft``), ``pfn`` and ``parea`` (P,)
+    hold the last step's values.  Wall-contact history
+    ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par``
     and ``box`` as in :mod:`ipsdem.params`; ``guard`` (N,) the largest
     elastic overlap of each sphere over its radius; ``info`` (NINFO,) reports.
 
@@ -408,88 +404,86 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
         # last step, the next step's first half kick and drift
         bad = 0  # particles too fast, not finite, or overlapping too much
         moved = 0
-        for blk in prange((n + PARTICLE_BLOCK - 1) // PARTICLE_BLOCK):
-            for i in range(blk * PARTICLE_BLOCK, min((blk + 1) * PARTICLE_BLOCK, n)):
-                # the pairs it owns, then those it is the partner in, each in list order
-                f0 = 0.0
-                f1 = 0.0
-                f2 = 0.0
-                t0 = 0.0
-                t1 = 0.0
-                t2 = 0.0
-                fnmax = 0.0
-                for k in range(row_ptr[i], row_ptr[i + 1]):
-                    f0 += pF[0, k]
-                    f1 += pF[1, k]
-                    f2 += pF[2, k]
-                    t0 -= pti[0, k]
-                    t1 -= pti[1, k]
-                    t2 -= pti[2, k]
-                    fnmax = max(fnmax, pfn[k])
-                for q in range(col_ptr[i], col_ptr[i + 1]):
-                    k = col_pair[q]
-                    f0 -= pF[0, k]
-                    f1 -= pF[1, k]
-                    f2 -= pF[2, k]
-                    t0 -= ptj[0, k]
-                    t1 -= ptj[1, k]
-                    t2 -= ptj[2, k]
-                    fnmax = max(fnmax, pfn[k])
-                ri = pk[i, Q_R]
-                wmax = 0.0
-                for slot in range(nwall):
-                    h, nx, ny, nz, vz = _wall_geometry(slot, pk[i, Q_X], pk[i, Q_X + 1],
-                                                       pk[i, Q_X + 2], zbot, ztop, vtop, rcyl)
-                    if h >= ri and wfn[i, slot] == 0.0 and wd[i, slot] == 0.0:
-                        continue  # apart now and before: the history is zero and stays so
-                    (fn, a0, a1, a2, b0, b1, b2, s0, s1, s2, dl) = wall_force(
-                        h, nx, ny, nz, ri, pk[i, Q_V], pk[i, Q_V + 1], pk[i, Q_V + 2],
-                        pk[i, Q_W], pk[i, Q_W + 1], pk[i, Q_W + 2], vz,
-                        ws[i, slot, 0], ws[i, slot, 1], ws[i, slot, 2], wd[i, slot],
-                        kwn, kws, muw, wall_law, c, z, hist_dt, rescale)
-                    if not evaluate:
-                        ws[i, slot, 0] = s0
-                        ws[i, slot, 1] = s1
-                        ws[i, slot, 2] = s2
-                        wd[i, slot] = dl
-                    wfn[i, slot] = fn
-                    wmax = max(wmax, fn)
-                    f0 += a0
-                    f1 += a1
-                    f2 += a2
-                    t0 += b0
-                    t1 += b1
-                    t2 += b2
-                if gravity != 0.0:
-                    f2 -= pk[i, Q_M] * gravity
-                if alpha > 0.0:
-                    f0 = local_damping(f0, pk[i, Q_V], alpha)
-                    f1 = local_damping(f1, pk[i, Q_V + 1], alpha)
-                    f2 = local_damping(f2, pk[i, Q_V + 2], alpha)
-                    t0 = local_damping(t0, pk[i, Q_W], alpha)
-                    t1 = local_damping(t1, pk[i, Q_W + 1], alpha)
-                    t2 = local_damping(t2, pk[i, Q_W + 2], alpha)
-                ratio = max(fnmax / kn, wmax / kwn) / ri
-                guard[i] = ratio
-                if last:  # else only the next half kick needs them, and it comes below
-                    f[i, 0] = f0
-                    f[i, 1] = f1
-                    f[i, 2] = f2
-                    t[i, 0] = t0
-                    t[i, 1] = t1
-                    t[i, 2] = t2
+        for i in prange(n):
+            # the pairs it owns, then those it is the partner in, each in list order
+            f0 = 0.0
+            f1 = 0.0
+            f2 = 0.0
+            t0 = 0.0
+            t1 = 0.0
+            t2 = 0.0
+            fnmax = 0.0
+            for k in range(row_ptr[i], row_ptr[i + 1]):
+                f0 += pF[0, k]
+                f1 += pF[1, k]
+                f2 += pF[2, k]
+                t0 -= pti[0, k]
+                t1 -= pti[1, k]
+                t2 -= pti[2, k]
+                fnmax = max(fnmax, pfn[k])
+            for q in range(col_ptr[i], col_ptr[i + 1]):
+                k = col_pair[q]
+                f0 -= pF[0, k]
+                f1 -= pF[1, k]
+                f2 -= pF[2, k]
+                t0 -= ptj[0, k]
+                t1 -= ptj[1, k]
+                t2 -= ptj[2, k]
+                fnmax = max(fnmax, pfn[k])
+            ri = pk[i, Q_R]
+            wmax = 0.0
+            for slot in range(nwall):
+                h, nx, ny, nz, vz = _wall_geometry(slot, pk[i, Q_X], pk[i, Q_X + 1], pk[i, Q_X + 2], zbot, ztop,
+                                                   vtop, rcyl)
+                if h >= ri and wfn[i, slot] == 0.0 and wd[i, slot] == 0.0:
+                    continue  # apart now and before: the history is zero and stays so
+                (fn, a0, a1, a2, b0, b1, b2, s0, s1, s2, dl) = wall_force(
+                    h, nx, ny, nz, ri, pk[i, Q_V], pk[i, Q_V + 1], pk[i, Q_V + 2], pk[i, Q_W], pk[i, Q_W + 1], pk[i, Q_W + 2], vz,
+                    ws[i, slot, 0], ws[i, slot, 1], ws[i, slot, 2], wd[i, slot],
+                    kwn, kws, muw, wall_law, c, z, hist_dt, rescale)
                 if not evaluate:
-                    pk[i, Q_V] += half * f0 * pk[i, Q_IM]
-                    pk[i, Q_V + 1] += half * f1 * pk[i, Q_IM]
-                    pk[i, Q_V + 2] += half * f2 * pk[i, Q_IM]
-                    pk[i, Q_W] += half * t0 * pk[i, Q_II]
-                    pk[i, Q_W + 1] += half * t1 * pk[i, Q_II]
-                    pk[i, Q_W + 2] += half * t2 * pk[i, Q_II]
-                    if not _speed_ok(pk, i, vmax2) or ratio > omax:
-                        bad += 1  # left as it is, for the report
-                    elif not last:  # the next step's half kick and drift
-                        moved += _kick_drift(i, pk, f0, f1, f2, t0, t1, t2, half, dt, periodic, lx,
-                                             ly, lim2)
+                    ws[i, slot, 0] = s0
+                    ws[i, slot, 1] = s1
+                    ws[i, slot, 2] = s2
+                    wd[i, slot] = dl
+                wfn[i, slot] = fn
+                wmax = max(wmax, fn)
+                f0 += a0
+                f1 += a1
+                f2 += a2
+                t0 += b0
+                t1 += b1
+                t2 += b2
+            if gravity != 0.0:
+                f2 -= pk[i, Q_M] * gravity
+            if alpha > 0.0:
+                f0 = local_damping(f0, pk[i, Q_V], alpha)
+                f1 = local_damping(f1, pk[i, Q_V + 1], alpha)
+                f2 = local_damping(f2, pk[i, Q_V + 2], alpha)
+                t0 = local_damping(t0, pk[i, Q_W], alpha)
+                t1 = local_damping(t1, pk[i, Q_W + 1], alpha)
+                t2 = local_damping(t2, pk[i, Q_W + 2], alpha)
+            ratio = max(fnmax / kn, wmax / kwn) / ri
+            guard[i] = ratio
+            if last:  # else only the next half kick needs them, and it comes below
+                f[i, 0] = f0
+                f[i, 1] = f1
+                f[i, 2] = f2
+                t[i, 0] = t0
+                t[i, 1] = t1
+                t[i, 2] = t2
+            if not evaluate:
+                pk[i, Q_V] += half * f0 * pk[i, Q_IM]
+                pk[i, Q_V + 1] += half * f1 * pk[i, Q_IM]
+                pk[i, Q_V + 2] += half * f2 * pk[i, Q_IM]
+                pk[i, Q_W] += half * t0 * pk[i, Q_II]
+                pk[i, Q_W + 1] += half * t1 * pk[i, Q_II]
+                pk[i, Q_W + 2] += half * t2 * pk[i, Q_II]
+                if not _speed_ok(pk, i, vmax2) or ratio > omax:
+                    bad += 1  # left as it is, for the report
+                elif not last:  # the next step's half kick and drift
+                    moved += _kick_drift(i, pk, f0, f1, f2, t0, t1, t2, half, dt, periodic, lx,
+                                         ly, lim2)
         _measure_walls(wfn, box)
         if evaluate:
             return 0

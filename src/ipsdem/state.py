@@ -250,20 +250,13 @@ class State:
         loop = engine.kernel(self.n)
         if self.packed is None or self.packed.shape != (self.n, engine.PACKED):
             self.packed = np.zeros((self.n, engine.PACKED))
-        # the parallel loop's ranges are handed out one at a time (a piece of pairs, a block
-        # of particles) to whichever thread is free: a core slowed by other work then holds
-        # up no one (the results do not depend on which thread computes what)
-        old = numba.set_parallel_chunksize(1)
-        try:
-            return loop(
-                nsteps, self.x, self.v, self.w, self.f, self.t, self.disp,
-                self.r, self.m, self.inv_m, self.inv_i, self.packed,
-                self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_pair,
-                self._gather_buffer(loop), hs, self.hd, pF, pti, ptj, self.pfn, self.parea,
-                self.ws, self.wd, self.wfn, self.par, self.box, self.guard, self.info, evaluate,
-            )
-        finally:
-            numba.set_parallel_chunksize(old)
+        return loop(
+            nsteps, self.x, self.v, self.w, self.f, self.t, self.disp,
+            self.r, self.m, self.inv_m, self.inv_i, self.packed,
+            self.pi, self.pj, self.row_ptr, self.col_ptr, self.col_pair,
+            self._gather_buffer(loop), hs, self.hd, pF, pti, ptj, self.pfn, self.parea,
+            self.ws, self.wd, self.wfn, self.par, self.box, self.guard, self.info, evaluate,
+        )
 
     def advance(self, nsteps: int) -> None:
         """Run ``nsteps`` time steps, rebuilding the neighbour list when needed.
