@@ -335,9 +335,10 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
     built by :func:`ipsdem.neighbors.build_pairs` (owners ``pi``, partners
     ``pj``, rows ``row_ptr``, the transposed index ``col_ptr``, ``col_pair``), with
     history ``hs`` (3, P) tangential displacement and ``hd`` (P,) dissolved
-    overlap; ``g`` scratch for the pair pass (see :func:`_pair_pass`); the pair arrays ``pF`` (3, P: force on the owner), ``pti`` and
-    ``ptj`` (3, P: ``l_i n x Ft`` and ``l_j n x Ft``), ``pfn`` and ``parea`` (P,)
-    hold the last step's values.  Wall-contact history
+    overlap; ``g`` scratch for the pair pass (see :func:`_pair_pass`); the pair
+    arrays ``pF`` (3, P: force on the owner), ``pti`` and ``ptj`` (3, P: ``l_i n x
+    Ft`` and ``l_j n x Ft``), ``pfn`` and ``parea`` (P,) hold the last step's values
+    (``f``, ``t`` and ``parea`` are written on a call's last step only).  Wall-contact history
     ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par``
     and ``box`` as in :mod:`ipsdem.params`; ``guard`` (N,) the largest
     elastic overlap of each sphere over its radius; ``info`` (NINFO,) reports.

@@ -86,9 +86,9 @@ class State:
     # scratch of the pair pass, not saved: the torque parts l_i n x Ft and l_j n x Ft (P, 3)
     pti: np.ndarray = field(default=None, metadata={"scratch": True})
     ptj: np.ndarray = field(default=None, metadata={"scratch": True})
-    # and each thread's gathered inputs of one piece of the list (T, NGATHER, PIECE)
+    # and each thread's gathered inputs of one piece of the list (T, NGATHER, PIECE + PIECE_PAD)
     gather: np.ndarray = field(default=None, metadata={"scratch": True})
-    # each sphere's x, r, v and w packed together for the pair pass (N, engine.PACKED)
+    # the loop's working copy of each sphere during a call (N, engine.PACKED)
     packed: np.ndarray = field(default=None, metadata={"scratch": True})
     # wall-contact history, one slot per wall
     ws: np.ndarray = None
