@@ -46,9 +46,9 @@ def main() -> int:
     loop = engine.kernel(st.n)
     pair_pass = (engine._pair_pass_parallel if loop is engine.advance_parallel
                  else engine._pair_pass_serial)
-    call = (st.pi, st.pj, st.packed, st._gather_buffer(loop).copy(), hs.copy(), st.hd.copy(), pF.copy(),
-            pti.copy(), ptj.copy(), st.pfn.copy(), st.parea.copy(), par[KN], par[KS], par[MU],
-            int(par[PS_LAW]), par[PS_C], par[PS_Z], par[DT], int(par[ROTATION]) == ROTATE_RESCALE,
+    call = (st.pi, st.pj, st.packed, st._gather_buffer(loop).copy(), hs.copy(), st.hd.copy(),
+            pF.copy(), pti.copy(), ptj.copy(), st.pfn.copy(), st.parea.copy(), par[KN], par[KS],
+            par[MU], int(par[PS_LAW]), par[PS_C], par[PS_Z], par[DT], int(par[ROTATION]) == ROTATE_RESCALE,
             int(box[LATERAL]) == LATERAL_PERIODIC, box[LX], box[LY], False, False)
     pair_pass(*call)
     npair = st.pj.shape[0]

@@ -434,12 +434,13 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
             ri = pk[i, Q_R]
             wmax = 0.0
             for slot in range(nwall):
-                h, nx, ny, nz, vz = _wall_geometry(slot, pk[i, Q_X], pk[i, Q_X + 1], pk[i, Q_X + 2], zbot, ztop,
-                                                   vtop, rcyl)
+                h, nx, ny, nz, vz = _wall_geometry(slot, pk[i, Q_X], pk[i, Q_X + 1],
+                                                   pk[i, Q_X + 2], zbot, ztop, vtop, rcyl)
                 if h >= ri and wfn[i, slot] == 0.0 and wd[i, slot] == 0.0:
                     continue  # apart now and before: the history is zero and stays so
                 (fn, a0, a1, a2, b0, b1, b2, s0, s1, s2, dl) = wall_force(
-                    h, nx, ny, nz, ri, pk[i, Q_V], pk[i, Q_V + 1], pk[i, Q_V + 2], pk[i, Q_W], pk[i, Q_W + 1], pk[i, Q_W + 2], vz,
+                    h, nx, ny, nz, ri, pk[i, Q_V], pk[i, Q_V + 1], pk[i, Q_V + 2],
+                    pk[i, Q_W], pk[i, Q_W + 1], pk[i, Q_W + 2], vz,
                     ws[i, slot, 0], ws[i, slot, 1], ws[i, slot, 2], wd[i, slot],
                     kwn, kws, muw, wall_law, c, z, hist_dt, rescale)
                 if not evaluate:
