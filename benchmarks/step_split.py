@@ -48,8 +48,9 @@ def main() -> int:
                  else engine._pair_pass_serial)
     call = (st.pi, st.pj, st.packed, st._gather_buffer(loop).copy(), hs.copy(), st.hd.copy(),
             pF.copy(), pti.copy(), ptj.copy(), st.pfn.copy(), st.parea.copy(), par[KN], par[KS],
-            par[MU], int(par[PS_LAW]), par[PS_C], par[PS_Z], par[DT], int(par[ROTATION]) == ROTATE_RESCALE,
-            int(box[LATERAL]) == LATERAL_PERIODIC, box[LX], box[LY], False, False)
+            par[MU], int(par[PS_LAW]), par[PS_C], par[PS_Z], par[DT],
+            int(par[ROTATION]) == ROTATE_RESCALE, int(box[LATERAL]) == LATERAL_PERIODIC, box[LX],
+            box[LY], False, False)
     pair_pass(*call)
     npair = st.pj.shape[0]
     print(f"{st.n} spheres, {npair} pairs ({npair / st.n:.2f} a sphere), {args.threads} "
