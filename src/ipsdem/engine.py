@@ -73,6 +73,7 @@ from ipsdem.params import (
     ZBOT,
     ZTOP,
 )
+from ipsdem.prefetch import prefetch
 from ipsdem.space import wrap, wrapped_image
 
 # info[]: what a call of advance reports back
@@ -218,6 +219,8 @@ PIECE = 2048
 #: padding of each row of the gathered inputs: rows a multiple of 4 KiB apart would all fall
 #: into the same cache sets (measured 6x slower)
 PIECE_PAD = 8
+#: pairs ahead whose partner's record the gather asks the cache for
+AHEAD = 16
 #: inputs of a pair gathered from its two spheres: ``d = x_i - x_j`` (3), ``r_i``,
 #: ``r_j``, ``v_i - v_j`` (3), ``w_i`` (3), ``w_j`` (3)
 NGATHER = 14
@@ -229,9 +232,16 @@ def _pair_gather(k0, k1, pi, pj, q, g):
 
     Compiled without the no-alias flag, so that it stays a loop of scalar loads:
     on the machines measured these beat the vector gather instructions the
-    compiler would otherwise use (see ``benchmarks/RESULTS.md``).
+    compiler would otherwise use (see ``benchmarks/RESULTS.md``).  It prefetches
+    the records of the partners ``AHEAD`` pairs on: in large systems they are
+    not in the caches, and the loop would otherwise wait for each.
     """
+    npair = pj.shape[0]
     for k in range(k0, k1):
+        if k + AHEAD < npair:  # the partner's record some pairs ahead, both its lines
+            jn = pj[k + AHEAD]
+            prefetch(q, jn, 0)
+            prefetch(q, jn, 8)
         i = pi[k]
         j = pj[k]
         c = k - k0
