@@ -413,22 +413,30 @@ def test_bitwise_reproducible_across_thread_counts(cylinder, monkeypatch):
     (``engine.PARALLEL_MIN_PARTICLES``); the threshold is moved so that each
     run goes through the loop it names.
     """
+    results = _run_on_each_loop(lambda: _busy_state(cylinder), 800, monkeypatch)
+    a = results[0]
+    for b in results[1:]:
+        _assert_same_run(a, b)
+
+
+def _run_on_each_loop(make_state, steps, monkeypatch):
+    """The same run through the serial loop, and through the parallel loop on 1 and on 2
+    threads: the three final states.  The threshold ``engine.PARALLEL_MIN_PARTICLES`` is
+    moved so that each run goes through the loop it names."""
     old = numba.get_num_threads()
-    results = []
+    runs = []
     try:
         for loop, nthreads in (("serial", 1), ("parallel", 1), ("parallel", 2)):
             monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES",
                                 0 if loop == "parallel" else 10**9, raising=False)
             numba.set_num_threads(nthreads)
-            assert engine.kernel(80) is getattr(engine, f"advance_{loop}")
-            st = _busy_state(cylinder)
-            st.advance(800)
-            results.append(st)
+            st = make_state()
+            assert engine.kernel(st.n) is getattr(engine, f"advance_{loop}")
+            st.advance(steps)
+            runs.append(st)
     finally:
         numba.set_num_threads(old)
-    a = results[0]
-    for b in results[1:]:
-        _assert_same_run(a, b)
+    return runs
 
 
 def _assert_same_run(a, b):
@@ -608,19 +616,8 @@ def test_bitwise_reproducible_across_threads_with_many_pieces(monkeypatch):
     """On a system of several pieces of pairs (each thread's share of the list cut into
     pieces, each gathered into the thread's buffer), the serial loop and the parallel one
     on 1 and 2 threads end bit for bit the same."""
-    old = numba.get_num_threads()
-    runs = []
-    try:
-        for loop, nthreads in (("serial", 1), ("parallel", 1), ("parallel", 2)):
-            monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES",
-                                0 if loop == "parallel" else 10**9, raising=False)
-            numba.set_num_threads(nthreads)
-            st = _lattice_state(6)
-            assert len(st.pj) > 3 * engine.PIECE
-            st.advance(60)
-            runs.append(st)
-    finally:
-        numba.set_num_threads(old)
+    runs = _run_on_each_loop(lambda: _lattice_state(6), 60, monkeypatch)
+    assert len(runs[0].pj) > 3 * engine.PIECE
     for b in runs[1:]:
         for name in ("x", "v", "w", "f", "t", "disp", "hs", "hd", "pF", "pfn", "parea", "wfn",
                      "guard", "box"):

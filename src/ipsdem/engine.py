@@ -130,10 +130,11 @@ def _servo(box, info):
 
 
 #: a sphere's packed record, the loop's working copy of it during a call (the arrays are
-#: copied in at its start and out before it returns): x (3), r, v (3), 1/m, w (3), 1/I,
-#: the displacement since the last rebuild (3), m.  The pair gather reads its first
-#: eleven values; the particle pass touches the record's two cache lines and nothing else
-#: of the sphere but its wall contacts, guard and (on the last step) force and torque.
+#: copied in at its start and out before it returns): x (3), r, v (3), 1/m in the first
+#: cache line, w (3), 1/I, the displacement since the last rebuild (3), m in the second.
+#: The pair gather reads its first eleven values; the particle pass touches the record's
+#: two cache lines and nothing else of the sphere but its wall contacts, guard and (on the
+#: last step) force and torque.
 PACKED = 16
 Q_X = 0
 Q_R = 3
@@ -170,16 +171,23 @@ def _unpack(i, q, x, v, w, disp):
 
 
 @njit(cache=True, inline="always")
-def _kick_drift(i, q, f0, f1, f2, t0, t1, t2, half, dt, periodic, lx, ly, lim2):
-    """First half kick (force ``f``, torque ``t``) and drift of particle ``i`` (its packed
-    record ``q``); 1 if it has now moved more than half the skin since the last rebuild,
-    else 0."""
+def _half_kick(i, q, f0, f1, f2, t0, t1, t2, half):
+    """Half a step's kick of particle ``i`` (its packed record ``q``) by force ``f`` and
+    torque ``t``: ``v += dt/2 F/m``, ``w += dt/2 T/I``."""
     q[i, Q_V] += half * f0 * q[i, Q_IM]
     q[i, Q_V + 1] += half * f1 * q[i, Q_IM]
     q[i, Q_V + 2] += half * f2 * q[i, Q_IM]
     q[i, Q_W] += half * t0 * q[i, Q_II]
     q[i, Q_W + 1] += half * t1 * q[i, Q_II]
     q[i, Q_W + 2] += half * t2 * q[i, Q_II]
+
+
+@njit(cache=True, inline="always")
+def _kick_drift(i, q, f0, f1, f2, t0, t1, t2, half, dt, periodic, lx, ly, lim2):
+    """First half kick (force ``f``, torque ``t``) and drift of particle ``i`` (its packed
+    record ``q``); 1 if it has now moved more than half the skin since the last rebuild,
+    else 0."""
+    _half_kick(i, q, f0, f1, f2, t0, t1, t2, half)
     for d in range(3):
         dd = q[i, Q_V + d] * dt
         q[i, Q_X + d] += dd
@@ -240,8 +248,8 @@ def _pair_gather(k0, k1, pi, pj, q, g):
     for k in range(k0, k1):
         if k + AHEAD < npair:  # the partner's record some pairs ahead, both its lines
             jn = pj[k + AHEAD]
-            prefetch(q, jn, 0)
-            prefetch(q, jn, 8)
+            prefetch(q, jn, Q_X)
+            prefetch(q, jn, Q_W)
         i = pi[k]
         j = pj[k]
         c = k - k0
@@ -308,9 +316,9 @@ def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
 def _pair_pass(pi, pj, q, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
                hist_dt, rescale, periodic, lx, ly, evaluate, last):
     """Every listed pair on its own (:func:`_pair_compute`), in pieces of ``PIECE`` pairs
-    whose inputs are first gathered (:func:`_pair_gather`); ``g`` (T, NGATHER, PIECE)
-    holds one piece for each of the ``T`` threads, which share the list equally (rows
-    ``PIECE + PIECE_PAD`` long)."""
+    whose inputs are first gathered (:func:`_pair_gather`); ``g`` (T, NGATHER, PIECE +
+    PIECE_PAD) holds one piece for each of the ``T`` threads, which share the list
+    equally."""
     npair = pj.shape[0]
     nt = g.shape[0]
     for t in prange(nt):
@@ -348,8 +356,8 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
     overlap; ``g`` scratch for the pair pass (see :func:`_pair_pass`); the pair
     arrays ``pF`` (3, P: force on the owner), ``pti`` and ``ptj`` (3, P: ``l_i n x
     Ft`` and ``l_j n x Ft``), ``pfn`` and ``parea`` (P,) hold the last step's values
-    (``f``, ``t`` and ``parea`` are written on a call's last step only).  Wall-contact history
-    ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par``
+    (``f``, ``t`` and ``parea`` are written on a call's last step only).  Wall-contact
+    history ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par``
     and ``box`` as in :mod:`ipsdem.params`; ``guard`` (N,) the largest
     elastic overlap of each sphere over its radius; ``info`` (NINFO,) reports.
 
@@ -407,8 +415,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
         last = evaluate or step == nsteps - 1
         ztop = box[ZTOP]
         vtop = box[VTOP]
-        # pair pass: each pair on its own (a compiled function of its own, so that the
-        # compiler vectorises it)
+        # pair pass: each pair on its own, gathered then computed in vector registers
         _pair_pass(pi, pj, pk, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
                    hist_dt, rescale, periodic, lx, ly, evaluate, last)
         # particle pass: walls, gravity, damping, second half kick; then, but for the
@@ -485,12 +492,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
                 t[i, 1] = t1
                 t[i, 2] = t2
             if not evaluate:
-                pk[i, Q_V] += half * f0 * pk[i, Q_IM]
-                pk[i, Q_V + 1] += half * f1 * pk[i, Q_IM]
-                pk[i, Q_V + 2] += half * f2 * pk[i, Q_IM]
-                pk[i, Q_W] += half * t0 * pk[i, Q_II]
-                pk[i, Q_W + 1] += half * t1 * pk[i, Q_II]
-                pk[i, Q_W + 2] += half * t2 * pk[i, Q_II]
+                _half_kick(i, pk, f0, f1, f2, t0, t1, t2, half)
                 if not _speed_ok(pk, i, vmax2) or ratio > omax:
                     bad += 1  # left as it is, for the report
                 elif not last:  # the next step's half kick and drift
