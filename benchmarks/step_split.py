@@ -30,7 +30,8 @@ def main() -> int:
     args = ap.parse_args()
 
     from ipsdem import engine
-    from ipsdem.params import DT, KN, KS, LATERAL, LATERAL_PERIODIC, LX, LY, MU, PS_C, PS_LAW, PS_Z
+    from ipsdem.params import DT, KN, KS, LATERAL, LATERAL_PERIODIC, LX, LY, MAX_OVERLAP, MU
+    from ipsdem.params import PS_C, PS_LAW, PS_Z
     from ipsdem.params import ROTATE_RESCALE, ROTATION
 
     set_threads(args.threads)
@@ -50,7 +51,7 @@ def main() -> int:
             pF.copy(), pti.copy(), ptj.copy(), st.pfn.copy(), st.parea.copy(), par[KN], par[KS],
             par[MU], int(par[PS_LAW]), par[PS_C], par[PS_Z], par[DT],
             int(par[ROTATION]) == ROTATE_RESCALE, int(box[LATERAL]) == LATERAL_PERIODIC, box[LX],
-            box[LY], False, False)
+            box[LY], False, False, par[MAX_OVERLAP])
     pair_pass(*call)
     npair = st.pj.shape[0]
     print(f"{st.n} spheres, {npair} pairs ({npair / st.n:.2f} a sphere), {args.threads} "

@@ -642,3 +642,40 @@ def test_coincident_spheres_are_reported_as_a_blow_up(serial, monkeypatch):
     with pytest.raises(BlowUpError) as info:
         st.advance(5)
     assert info.value.particle in (0, 1)
+
+
+@pytest.mark.parametrize("serial", [True, False], ids=["serial", "parallel"])
+def test_overlap_blow_up_names_the_smaller_sphere_and_its_overlap(serial, monkeypatch):
+    """The pair pass counts pairs whose elastic overlap exceeds ``max_overlap`` times the
+    smaller radius; the report then names the sphere over the limit with its own ratio.
+    Radii 1 and 0.5 overlapping by 0.4: the small one is at 0.8 (limit 0.5), the large one
+    at 0.4; a third sphere far off is fine."""
+    from ipsdem.state import BlowUpError
+
+    monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES", 10**9 if serial else 0,
+                        raising=False)
+    par = make_par()
+    assert par[P.MAX_OVERLAP] == 0.5
+    x = np.array([[9.0, 9.0, 9.0], [5.0, 5.0, 5.0], [6.1, 5.0, 5.0]])
+    st = State.create(x, np.array([1.0, 1.0, 0.5]), RHO, par, make_box())
+    with pytest.raises(BlowUpError) as info:
+        st.advance(5)
+    assert info.value.particle == 2 and info.value.step == 1
+    # the blown-up step's normal force, over kn and the radius (it moved a little in it)
+    (k,) = np.flatnonzero(st.pfn > 0.0)
+    ratio = st.pfn[k] / par[P.KN]
+    assert st.guard[2] == ratio / 0.5 and st.guard[1] == ratio / 1.0
+    assert st.guard[2] == pytest.approx(0.8, rel=1e-2)
+    assert f"elastic overlap of {st.guard[2]:.3g} of its radius" in str(info.value)
+
+
+@pytest.mark.parametrize("serial", [True, False], ids=["serial", "parallel"])
+def test_overlap_within_the_limit_is_not_a_blow_up(serial, monkeypatch):
+    """Just under the limit for the smaller sphere (0.24 of radius 0.5 against 0.5): the
+    run goes on."""
+    monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES", 10**9 if serial else 0,
+                        raising=False)
+    x = np.array([[5.0, 5.0, 5.0], [6.26, 5.0, 5.0]])
+    st = State.create(x, np.array([1.0, 0.5]), RHO, make_par(), make_box())
+    st.advance(3)
+    assert st.step == 3

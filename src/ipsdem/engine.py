@@ -270,17 +270,22 @@ def _pair_gather(k0, k1, pi, pj, q, g):
 
 
 def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z, hist_dt,
-                  rescale, periodic, lx, ly, evaluate, last):
+                  rescale, periodic, lx, ly, evaluate, last, fn_limit):
     """Pairs ``k0 <= k < k1`` on their own, from their gathered inputs ``g``: the force on
     the owner ``pF``, the parts ``l_i n x Ft`` ``pti`` and ``l_j n x Ft`` ``ptj`` of the
     two torques (each sphere's torque is minus the sum of its parts), the normal force,
     (on the ``last`` step only: nothing else reads it) the area, and (unless
-    ``evaluate``) the new history.
+    ``evaluate``) the new history.  Returns the number of pairs whose elastic overlap
+    exceeds the blow-up limit: a normal force above ``fn_limit`` (``max_overlap * kn``)
+    times the smaller radius.  (So the particle pass need not read the normal forces:
+    the overlap guard of a sphere is only computed in full on a blow-up, by
+    :func:`_pairs_guard`.)
 
     The arrays are (k, P), one component per row, so that the compiled loop
     computes several pairs at once in vector registers.
     """
     base = np.uint64(k0)
+    over = 0
     for q in range(k1 - k0):
         # an unsigned index: no wrap-around code for negative indices, which would stop
         # the compiler from loading and storing several pairs at once
@@ -311,23 +316,39 @@ def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
         pfn[k] = fn
         if last:
             parea[k] = area
+        over += fn > fn_limit * min(g[3, q], g[4, q])
+    return over
 
 
 def _pair_pass(pi, pj, q, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
-               hist_dt, rescale, periodic, lx, ly, evaluate, last):
+               hist_dt, rescale, periodic, lx, ly, evaluate, last, omax):
     """Every listed pair on its own (:func:`_pair_compute`), in pieces of ``PIECE`` pairs
     whose inputs are first gathered (:func:`_pair_gather`); ``g`` (T, NGATHER, PIECE +
     PIECE_PAD) holds one piece for each of the ``T`` threads, which share the list
-    equally."""
+    equally.  Returns the number of pairs over the blow-up limit (``omax``, the largest
+    elastic overlap over the radius)."""
     npair = pj.shape[0]
     nt = g.shape[0]
+    over = 0
     for t in prange(nt):
         gt = g[t]
         for k0 in range((t * npair) // nt, ((t + 1) * npair) // nt, PIECE):
             k1 = min(k0 + PIECE, ((t + 1) * npair) // nt)
             _pair_gather(k0, k1, pi, pj, q, gt)
-            _pair_compute(k0, k1, gt, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
-                          hist_dt, rescale, periodic, lx, ly, evaluate, last)
+            over += _pair_compute(k0, k1, gt, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu,
+                                  law, c, z, hist_dt, rescale, periodic, lx, ly, evaluate, last,
+                                  omax * kn)
+    return over
+
+
+def _pairs_guard(pi, pj, pfn, q, kn, guard):
+    """Each sphere's ``guard`` (its walls' part) raised to its largest elastic overlap over
+    its radius in the listed pairs (on a blow-up only: the step's check counts the pairs'
+    excess in the pair pass)."""
+    for k in range(pj.shape[0]):
+        a = pfn[k] / kn
+        guard[pi[k]] = max(guard[pi[k]], a / q[pi[k], Q_R])
+        guard[pj[k]] = max(guard[pj[k]], a / q[pj[k], Q_R])
 
 
 def _unpack_all(q, x, v, w, disp):
@@ -359,7 +380,8 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
     (``f``, ``t`` and ``parea`` are written on a call's last step only).  Wall-contact
     history ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par``
     and ``box`` as in :mod:`ipsdem.params`; ``guard`` (N,) the largest
-    elastic overlap of each sphere over its radius; ``info`` (NINFO,) reports.
+    elastic overlap of each sphere over its radius (after a step that blew up; on
+    other steps only its walls' part); ``info`` (NINFO,) reports.
 
     Velocity Verlet: ``v += dt/2 F/m; x += dt v; F = F(x, v); v += dt/2 F/m``
     (and likewise for rotation; derived, standard DEM practice).
@@ -416,8 +438,8 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
         ztop = box[ZTOP]
         vtop = box[VTOP]
         # pair pass: each pair on its own, gathered then computed in vector registers
-        _pair_pass(pi, pj, pk, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
-                   hist_dt, rescale, periodic, lx, ly, evaluate, last)
+        over = _pair_pass(pi, pj, pk, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c,
+                          z, hist_dt, rescale, periodic, lx, ly, evaluate, last, omax)
         # particle pass: walls, gravity, damping, second half kick; then, but for the
         # last step, the next step's first half kick and drift
         bad = 0  # particles too fast, not finite, or overlapping too much
@@ -430,7 +452,6 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
             t0 = 0.0
             t1 = 0.0
             t2 = 0.0
-            fnmax = 0.0
             for k in range(row_ptr[i], row_ptr[i + 1]):
                 f0 += pF[0, k]
                 f1 += pF[1, k]
@@ -438,7 +459,6 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
                 t0 -= pti[0, k]
                 t1 -= pti[1, k]
                 t2 -= pti[2, k]
-                fnmax = max(fnmax, pfn[k])
             for q in range(col_ptr[i], col_ptr[i + 1]):
                 k = col_pair[q]
                 f0 -= pF[0, k]
@@ -447,7 +467,6 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
                 t0 -= ptj[0, k]
                 t1 -= ptj[1, k]
                 t2 -= ptj[2, k]
-                fnmax = max(fnmax, pfn[k])
             ri = pk[i, Q_R]
             wmax = 0.0
             for slot in range(nwall):
@@ -482,7 +501,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
                 t0 = local_damping(t0, pk[i, Q_W], alpha)
                 t1 = local_damping(t1, pk[i, Q_W + 1], alpha)
                 t2 = local_damping(t2, pk[i, Q_W + 2], alpha)
-            ratio = max(fnmax / kn, wmax / kwn) / ri
+            ratio = (wmax / kwn) / ri  # the walls' part; the pairs' is counted in ``over``
             guard[i] = ratio
             if last:  # else only the next half kick needs them, and it comes below
                 f[i, 0] = f0
@@ -502,7 +521,9 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
         if evaluate:
             return 0
         _servo(box, info)
-        if bad > 0:
+        if bad + over > 0:
+            if over > 0:
+                _pairs_guard(pi, pj, pfn, pk, kn, guard)
             for i in range(n):
                 if not _speed_ok(pk, i, vmax2):
                     info[INFO_BLOWUP] = 1.0
@@ -568,6 +589,7 @@ class _NoAliasCompiler(Compiler):
 
 _measure_walls = njit(cache=True, inline="always")(_measure_walls)
 _unpack_all = njit(cache=True, inline="always")(_unpack_all)
+_pairs_guard = njit(cache=True)(_pairs_guard)
 _servo = njit(cache=True, inline="always")(_servo)
 # no fastmath, not even fused multiply-adds: the two loops would then round differently
 # and the results would depend on the number of threads
