@@ -679,3 +679,35 @@ def test_overlap_within_the_limit_is_not_a_blow_up(serial, monkeypatch):
     st = State.create(x, np.array([1.0, 0.5]), RHO, make_par(), make_box())
     st.advance(3)
     assert st.step == 3
+
+
+@pytest.mark.parametrize("serial", [True, False], ids=["serial", "parallel"])
+def test_overlap_blow_up_guard_is_the_larger_of_walls_and_pairs(serial, monkeypatch):
+    """A sphere of radius 1, 0.3 into the bottom plane, overlaps a sphere of radius 0.5 by
+    0.4 (0.8 of the small one's radius: over the limit 0.5).  After the blow-up each guard
+    is the larger of the sphere's wall part and its pair part, each over its own radius.  A
+    sphere 0.6 into the bottom plane alone is reported by its wall part."""
+    from ipsdem.state import BlowUpError
+
+    monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES", 10**9 if serial else 0,
+                        raising=False)
+    par = make_par()
+    box = make_box(zbot=0.0)
+    x = np.array([[5.0, 5.0, 0.7], [6.1, 5.0, 0.7], [12.0, 12.0, 5.0]])
+    st = State.create(x, np.array([1.0, 0.5, 1.0]), RHO, par, box)
+    with pytest.raises(BlowUpError):
+        st.advance(5)
+    wall = (st.wfn[0, P.WALL_BOTTOM] / par[P.KWN]) / 1.0
+    (k,) = np.flatnonzero(st.pfn > 0.0)
+    pair = st.pfn[k] / par[P.KN]
+    assert wall == pytest.approx(0.3, rel=1e-2) and pair == pytest.approx(0.4, rel=1e-2)
+    assert st.guard[0] == max(wall, pair / 1.0)
+    assert st.guard[1] == max((st.wfn[1, P.WALL_BOTTOM] / par[P.KWN]) / 0.5, pair / 0.5)
+
+    x = np.array([[5.0, 5.0, 0.4], [12.0, 12.0, 5.0]])
+    st = State.create(x, np.ones(2), RHO, par, box)
+    with pytest.raises(BlowUpError) as info:
+        st.advance(5)
+    assert info.value.particle == 0
+    assert st.guard[0] == (st.wfn[0, P.WALL_BOTTOM] / par[P.KWN]) / 1.0
+    assert st.guard[0] == pytest.approx(0.6, rel=1e-2)
