@@ -133,8 +133,8 @@ def _servo(box, info):
 #: copied in at its start and out before it returns): x (3), r, v (3), 1/m in the first
 #: cache line, w (3), 1/I, the displacement since the last rebuild (3), m in the second.
 #: The pair gather reads its first eleven values; the particle pass touches the record's
-#: two cache lines and nothing else of the sphere but its wall contacts, guard and (on the
-#: last step) force and torque.
+#: two cache lines and nothing else of the sphere but its wall contacts and (on the last
+#: step) force and torque.
 PACKED = 16
 Q_X = 0
 Q_R = 3
@@ -279,7 +279,7 @@ def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
     exceeds the blow-up limit: a normal force above ``fn_limit`` (``max_overlap * kn``)
     times the smaller radius.  (So the particle pass need not read the normal forces:
     the overlap guard of a sphere is only computed in full on a blow-up, by
-    :func:`_pairs_guard`.)
+    :func:`_overlap_guard`.)
 
     The arrays are (k, P), one component per row, so that the compiled loop
     computes several pairs at once in vector registers.
@@ -341,10 +341,15 @@ def _pair_pass(pi, pj, q, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
     return over
 
 
-def _pairs_guard(pi, pj, pfn, q, kn, guard):
-    """Each sphere's ``guard`` (its walls' part) raised to its largest elastic overlap over
-    its radius in the listed pairs (on a blow-up only: the step's check counts the pairs'
-    excess in the pair pass)."""
+def _overlap_guard(pi, pj, pfn, wfn, q, kn, kwn, nwall, guard):
+    """Each sphere's largest elastic overlap over its radius, over its walls and its listed
+    pairs, into ``guard`` (on a blow-up only: the step itself checks the walls in the
+    particle pass and counts the pairs' excess in the pair pass)."""
+    for i in range(guard.shape[0]):
+        wmax = 0.0
+        for slot in range(nwall):
+            wmax = max(wmax, wfn[i, slot])
+        guard[i] = (wmax / kwn) / q[i, Q_R]
     for k in range(pj.shape[0]):
         a = pfn[k] / kn
         guard[pi[k]] = max(guard[pi[k]], a / q[pi[k], Q_R])
@@ -380,8 +385,8 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
     (``f``, ``t`` and ``parea`` are written on a call's last step only).  Wall-contact
     history ``ws`` (N, 3 walls, 3), ``wd`` and normal forces ``wfn`` (N, 3).  ``par``
     and ``box`` as in :mod:`ipsdem.params`; ``guard`` (N,) the largest
-    elastic overlap of each sphere over its radius (after a step that blew up; on
-    other steps only its walls' part); ``info`` (NINFO,) reports.
+    elastic overlap of each sphere over its radius (written on a step that blew up,
+    for the report); ``info`` (NINFO,) reports.
 
     Velocity Verlet: ``v += dt/2 F/m; x += dt v; F = F(x, v); v += dt/2 F/m``
     (and likewise for rotation; derived, standard DEM practice).
@@ -502,7 +507,6 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
                 t1 = local_damping(t1, pk[i, Q_W + 1], alpha)
                 t2 = local_damping(t2, pk[i, Q_W + 2], alpha)
             ratio = (wmax / kwn) / ri  # the walls' part; the pairs' is counted in ``over``
-            guard[i] = ratio
             if last:  # else only the next half kick needs them, and it comes below
                 f[i, 0] = f0
                 f[i, 1] = f1
@@ -522,8 +526,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
             return 0
         _servo(box, info)
         if bad + over > 0:
-            if over > 0:
-                _pairs_guard(pi, pj, pfn, pk, kn, guard)
+            _overlap_guard(pi, pj, pfn, wfn, pk, kn, kwn, nwall, guard)
             for i in range(n):
                 if not _speed_ok(pk, i, vmax2):
                     info[INFO_BLOWUP] = 1.0
@@ -589,7 +592,7 @@ class _NoAliasCompiler(Compiler):
 
 _measure_walls = njit(cache=True, inline="always")(_measure_walls)
 _unpack_all = njit(cache=True, inline="always")(_unpack_all)
-_pairs_guard = njit(cache=True)(_pairs_guard)
+_overlap_guard = njit(cache=True)(_overlap_guard)
 _servo = njit(cache=True, inline="always")(_servo)
 # no fastmath, not even fused multiply-adds: the two loops would then round differently
 # and the results would depend on the number of threads
