@@ -625,15 +625,21 @@ def test_bitwise_reproducible_across_threads_with_many_pieces(monkeypatch):
 
 
 # --------------------------------------------------------------------------- degenerate input
-@pytest.mark.parametrize("serial", [True, False], ids=["serial", "parallel"])
-def test_coincident_spheres_are_reported_as_a_blow_up(serial, monkeypatch):
+@pytest.fixture(params=["serial", "parallel"])
+def either_loop(request, monkeypatch):
+    """Each test on the serial loop and on the parallel one, whatever the system's size."""
+    monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES",
+                        10**9 if request.param == "serial" else 0, raising=False)
+    assert engine.kernel(3) is getattr(engine, f"advance_{request.param}")
+    return request.param
+
+
+def test_coincident_spheres_are_reported_as_a_blow_up(either_loop):
     """Two spheres at one point have no contact normal: the compiled loops divide by zero
     without raising (so that they vectorise), and the non-finite result is reported as a
     blow-up that names a particle, not as a bare ZeroDivisionError."""
     from ipsdem.state import BlowUpError
 
-    monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES", 10**9 if serial else 0,
-                        raising=False)
     par = make_par()
     box = make_box()
     x = np.array([[5.0, 5.0, 5.0], [5.0, 5.0, 5.0], [9.0, 9.0, 9.0]])
@@ -644,16 +650,13 @@ def test_coincident_spheres_are_reported_as_a_blow_up(serial, monkeypatch):
     assert info.value.particle in (0, 1)
 
 
-@pytest.mark.parametrize("serial", [True, False], ids=["serial", "parallel"])
-def test_overlap_blow_up_names_the_smaller_sphere_and_its_overlap(serial, monkeypatch):
+def test_overlap_blow_up_names_the_smaller_sphere_and_its_overlap(either_loop):
     """The pair pass counts pairs whose elastic overlap exceeds ``max_overlap`` times the
     smaller radius; the report then names the sphere over the limit with its own ratio.
     Radii 1 and 0.5 overlapping by 0.4: the small one is at 0.8 (limit 0.5), the large one
     at 0.4; a third sphere far off is fine."""
     from ipsdem.state import BlowUpError
 
-    monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES", 10**9 if serial else 0,
-                        raising=False)
     par = make_par()
     assert par[P.MAX_OVERLAP] == 0.5
     x = np.array([[9.0, 9.0, 9.0], [5.0, 5.0, 5.0], [6.1, 5.0, 5.0]])
@@ -669,28 +672,22 @@ def test_overlap_blow_up_names_the_smaller_sphere_and_its_overlap(serial, monkey
     assert f"elastic overlap of {st.guard[2]:.3g} of its radius" in str(info.value)
 
 
-@pytest.mark.parametrize("serial", [True, False], ids=["serial", "parallel"])
-def test_overlap_within_the_limit_is_not_a_blow_up(serial, monkeypatch):
+def test_overlap_within_the_limit_is_not_a_blow_up(either_loop):
     """Just under the limit for the smaller sphere (0.24 of radius 0.5 against 0.5): the
     run goes on."""
-    monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES", 10**9 if serial else 0,
-                        raising=False)
     x = np.array([[5.0, 5.0, 5.0], [6.26, 5.0, 5.0]])
     st = State.create(x, np.array([1.0, 0.5]), RHO, make_par(), make_box())
     st.advance(3)
     assert st.step == 3
 
 
-@pytest.mark.parametrize("serial", [True, False], ids=["serial", "parallel"])
-def test_overlap_blow_up_guard_is_the_larger_of_walls_and_pairs(serial, monkeypatch):
+def test_overlap_blow_up_guard_is_the_larger_of_walls_and_pairs(either_loop):
     """A sphere of radius 1, 0.3 into the bottom plane, overlaps a sphere of radius 0.5 by
     0.4 (0.8 of the small one's radius: over the limit 0.5).  After the blow-up each guard
     is the larger of the sphere's wall part and its pair part, each over its own radius.  A
     sphere 0.6 into the bottom plane alone is reported by its wall part."""
     from ipsdem.state import BlowUpError
 
-    monkeypatch.setattr(engine, "PARALLEL_MIN_PARTICLES", 10**9 if serial else 0,
-                        raising=False)
     par = make_par()
     box = make_box(zbot=0.0)
     x = np.array([[5.0, 5.0, 0.7], [6.1, 5.0, 0.7], [12.0, 12.0, 5.0]])
