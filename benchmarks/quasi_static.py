@@ -4,6 +4,8 @@
                                       [--window 0.005] [--inertial-number 1e-4] [--ratio 10]
                                       [--fixed-z Z] [--workers 2] [--make CONFIG]
                                       [--sample-every 200] [--analyse-only]
+                                      [--crossover 0.0025] [--crossover-levels 0.32,0.305]
+                                      [--keep-complete]
 
 For each seed, a set-B sample is made (``time_to_solution/make_B.toml`` with
 ``[run] seed``: 4,500 spheres of radius 0.5, periodic, friction 0.6, 1 MPa;
@@ -14,6 +16,16 @@ of ``--window`` porosity are run at that target and at ``target / --ratio``
 (and, with ``--fixed-z``, at that fixed model Z).  Each window's rate* is
 the mean over the window (``ipsdem.analysis.window_rate``, strain over t*
 between the level and the window's end).
+
+Every such window starts from a state that the target setting made.  With
+``--crossover S`` the design is also run the other way round: from the state
+at each level, the creep goes on at ``target / --ratio`` for ``S`` of porosity
+(the stage ``s<level>``), and from that state both adaptive settings run a
+window of the same width (``x<level>_<setting>``, from ``level - S`` down).
+A window that inherits the other setting's grain motion and fabric is then
+the target's in one design and the smaller setting's in the other, so an
+effect of how a window starts has opposite signs in the two; their geometric
+mean cancels it to first order and leaves the effect of the setting itself.
 
 The table gives, for each level, every seed's rate* at both settings and
 their ratio, then the mean ratio with its standard deviation and standard
@@ -26,7 +38,10 @@ took give the cost of each setting.
 Every stage is an ``ipsdem run`` config written under ``DIR/seed<k>/``, run
 as one task on a dask local cluster of ``--workers`` processes (one thread
 each) with the stages of a seed in order; a re-run skips complete stages and
-resumes interrupted ones, so the study can be stopped and continued.  With
+resumes interrupted ones, so the study can be stopped and continued.  A
+complete stage whose config is not the one the script writes now is run
+again, unless ``--keep-complete`` keeps every complete results file as it
+is (for states made by earlier versions of a study or by hand).  With
 ``--analyse-only`` nothing runs and the table is made from what is there.
 The table is also written to ``DIR/quasi_static.json``.
 
@@ -110,8 +125,41 @@ def stages(seed: int, args) -> list[tuple[str, dict, list[str]]]:
             out.append((f"w{level:.4f}_{label}",
                         creep_config(base, d / f"{to}.h5", level - args.window, inertial, z,
                                      sample_every=args.sample_every), [to]))
+        if level in getattr(args, "crossover_levels", ()):
+            settle = f"s{level:.4f}"
+            out.append((settle, creep_config(base, d / f"{to}.h5", level - args.crossover,
+                                             args.inertial_number / args.ratio,
+                                             sample_every=args.sample_every), [to]))
+            for label, inertial, _ in settings(args)[:2]:
+                out.append((f"x{level:.4f}_{label}",
+                            creep_config(base, d / f"{settle}.h5",
+                                         level - args.crossover - args.window, inertial,
+                                         sample_every=args.sample_every), [settle]))
         before = to
     return out
+
+
+def _needed(todo: list, d: Path) -> list:
+    """With ``--keep-complete``: the stages to run, in order.  Every window whose results
+    are not complete, and each state it needs (transitively) that is not complete either;
+    a complete state is kept as it is, so nothing before it runs."""
+    after = {name: deps for name, _, deps in todo}
+    need = {name for name, _, _ in todo
+            if name[0] in "wx" and not _complete(d / f"{name}.h5")}
+    for name, _, _ in reversed(todo):
+        if name in need:
+            need.update(a for a in after[name] if not _complete(d / f"{a}.h5"))
+    return [stage for stage in todo if stage[0] in need]
+
+
+def _complete(path: Path) -> bool:
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as h:
+            return h.attrs.get("status") == "complete"
+    except OSError:
+        return False
 
 
 def _stage(name: str, toml_text: str, results: str, *after: dict) -> dict:
@@ -134,12 +182,16 @@ def run_study(args) -> None:
         for seed in args.seeds:
             d = args.out / f"seed{seed}"
             d.mkdir(parents=True, exist_ok=True)
-            for name, cfg, after in stages(seed, args):
+            todo = stages(seed, args)
+            if args.keep_complete:
+                todo = _needed(todo, d)
+            for name, cfg, after in todo:
                 text = tomli_w.dumps(cfg)
                 (d / f"{name}.toml").write_text(text)
                 futures[(seed, name)] = client.submit(
                     _stage, f"seed{seed}/{name}", text, str(d / f"{name}.h5"),
-                    *[futures[(seed, a)] for a in after], key=f"seed{seed}-{name}", pure=False)
+                    *[futures[(seed, a)] for a in after if (seed, a) in futures],
+                    key=f"seed{seed}-{name}", pure=False)
         with tqdm(total=len(futures), desc="stages", unit="run") as bar:
             for fut in as_completed(list(futures.values())):
                 out = fut.result()
@@ -149,7 +201,8 @@ def run_study(args) -> None:
 
 
 def window(path: Path, level: float, width: float) -> dict | None:
-    """rate*, steps and median Z of one window run; None when it is not there or not done."""
+    """rate*, steps and median Z of one window run (from porosity ``level`` down by
+    ``width``); None when it is not there or not done."""
     from ipsdem import read_results
     from ipsdem.analysis import window_rate
 
@@ -175,6 +228,15 @@ def analyse(args) -> dict:
             rows[seed] = {lab: window(d / f"w{level:.4f}_{lab}.h5", level, args.window)
                           for lab in labels}
         table["levels"][f"{level:.4f}"] = rows
+    labels2 = labels[:2]
+    for level in getattr(args, "crossover_levels", ()):
+        rows = {}
+        for seed in args.seeds:
+            d = args.out / f"seed{seed}"
+            rows[seed] = {lab: window(d / f"x{level:.4f}_{lab}.h5", level - args.crossover,
+                                      args.window) for lab in labels2}
+        table.setdefault("crossover", {"settle": args.crossover, "levels": {}})
+        table["crossover"]["levels"][f"{level:.4f}"] = rows
     return table
 
 
@@ -193,6 +255,46 @@ def _geometric(ratios) -> str:
         return "geometric mean n/a"
     se = float(v.std(ddof=1)) / math.sqrt(v.size)
     return f"geometric mean {math.exp(v.mean()):.3f} (s.e. x/ {math.exp(se):.3f})"
+
+
+def _ratios(rows: dict, ref: str, lab: str) -> dict:
+    return {seed: row[ref]["rate_star"] / row[lab]["rate_star"] for seed, row in rows.items()
+            if row.get(ref) and row.get(lab)}
+
+
+def print_crossover(table: dict) -> None:
+    """Each crossover level: the ratio from the target's state (the plain windows), from the
+    smaller setting's state (the crossover windows), and their geometric mean per seed."""
+    cross = table.get("crossover")
+    if not cross:
+        return
+    ref, lab = table["settings"][:2]
+    settle = cross["settle"]
+    w = table["window"]
+    print(f"\ncrossover: ratio {ref} / {lab} from the state the target made (A, the windows "
+          f"above) and from the state after {100 * settle:.2f} % at {lab} (B); "
+          f"both = sqrt(A B) per seed")
+    pooled = {"A": [], "B": [], "both": []}
+    for level, rows in cross["levels"].items():
+        lv = 100 * float(level)
+        a = _ratios(table["levels"].get(level, {}), ref, lab)
+        b = _ratios(rows, ref, lab)
+        both = [math.sqrt(a[s] * b[s]) for s in b if s in a]
+        print(f"  level {lv:.2f} %: A ({lv:.2f}-{lv - 100 * w:.2f} %) {_geometric(a.values())}, "
+              f"{len(a)} seeds")
+        print(f"  {'':13s} B ({lv - 100 * settle:.2f}-{lv - 100 * (settle + w):.2f} %) "
+              f"{_geometric(b.values())}, {len(b)} seeds")
+        print(f"  {'':13s} both {_geometric(both)}, {len(both)} seeds")
+        for lab2 in (ref, lab):
+            steps = [row[lab2]["steps"] for row in rows.values() if row.get(lab2)]
+            if steps:
+                print(f"  {'':13s} B steps {lab2}: mean {np.mean(steps):.0f}")
+        pooled["A"].extend(a[s] for s in b if s in a)
+        pooled["B"].extend(b[s] for s in b if s in a)
+        pooled["both"].extend(both)
+    if len(cross["levels"]) > 1:
+        for k, v in pooled.items():
+            print(f"  all crossover levels, {k}: {_geometric(v)}, {len(v)} pairs")
 
 
 def print_table(table: dict) -> None:
@@ -263,6 +365,13 @@ def main(argv=None) -> int:
     ap.add_argument("--sample-every", type=int, default=200, help="window runs' sampling")
     ap.add_argument("--workers", type=int, default=2, help="processes, one thread each")
     ap.add_argument("--analyse-only", action="store_true", help="run nothing")
+    ap.add_argument("--crossover", type=float, default=None, metavar="S",
+                    help="also windows from the state after S of porosity at the smaller "
+                         "setting (see above)")
+    ap.add_argument("--crossover-levels", default=None,
+                    help="levels with crossover windows (default: every level)")
+    ap.add_argument("--keep-complete", action="store_true",
+                    help="keep every complete stage's results as they are, whatever its config")
     args = ap.parse_args(argv)
     args.out = args.out.resolve()
     args.seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
@@ -277,10 +386,26 @@ def main(argv=None) -> int:
             ap.error(f"{name} = {value}: allowed {allowed}")
     if not all(0 < lv < 0.5 for lv in args.levels) or not args.levels:
         ap.error(f"--levels = {args.levels}: allowed porosities between 0 and 0.5")
+    if args.crossover is None:
+        if args.crossover_levels is not None:
+            ap.error("--crossover-levels needs --crossover")
+        args.crossover_levels = []
+    else:
+        if not 0 < args.crossover < 0.1:
+            ap.error(f"--crossover = {args.crossover}: allowed 0 < S < 0.1")
+        given = (args.levels if args.crossover_levels is None else
+                 [float(x) for x in args.crossover_levels.split(",") if x.strip()])
+        bad = [x for x in given if not any(abs(x - lv) < 1e-9 for lv in args.levels)]
+        if bad:
+            ap.error(f"--crossover-levels = {bad}: allowed only levels of --levels "
+                     f"({args.levels})")
+        args.crossover_levels = [lv for lv in args.levels
+                                 if any(abs(x - lv) < 1e-9 for x in given)]
     if not args.analyse_only:
         run_study(args)
     table = analyse(args)
     print_table(table)
+    print_crossover(table)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "quasi_static.json").write_text(json.dumps(table, indent=1))
     return 0

@@ -134,6 +134,23 @@ def test_resume_refuses_complete_missing_corrupt_and_foreign(tmp_path):
         h5.attrs["ipsdem_version"] = "0.0.1"
     with pytest.raises(ResultsError, match="written by ipsdem 0.0.1"):
         resume(out)
+    # another version's state still serves as the sample of a new run
+    start = read_checkpoint(ck, resume=False).state
+    follow = RUN.format(steps=10).replace(
+        '[sample]\nsource = "lattice"\nnx = 4\nny = 4\nnz = 6\nradius = 1.0',
+        f'[sample]\nsource = "checkpoint"\npath = "{out}"')
+    sim = Simulation(loads_config(follow))
+    np.testing.assert_array_equal(sim.state.x, start.x)
+    # and so does one without what a start rebuilds (the transposed index came later)
+    with h5py.File(ck, "a") as h5:
+        del h5["state/col_ptr"], h5["state/col_pair"]
+        h5["state/retired"] = np.arange(3)  # an array that version had and this one has not
+        h5.attrs["ipsdem_version"] = ipsdem.__version__
+    with pytest.raises(ResultsError, match="missing \\['col_ptr', 'col_pair'\\]"):
+        read_checkpoint(ck)
+    again = Simulation(loads_config(follow))
+    for name in ("x", "v", "w", "col_ptr", "col_pair", "hs", "hd", "pfn"):
+        np.testing.assert_array_equal(getattr(again.state, name), getattr(sim.state, name))
     ck.write_bytes(ck.read_bytes()[:2000])
     with pytest.raises(ResultsError, match="unreadable"):
         resume(out)

@@ -4,6 +4,7 @@ import importlib.util
 import json
 from pathlib import Path
 
+import h5py
 import pytest
 
 from ipsdem.config import loads_config
@@ -95,3 +96,62 @@ def test_small_study_runs_resumes_and_tabulates(study, tmp_path, capsys):
     assert study.main(argv) == 0
     assert (tmp_path / "out" / "seed1" / "make.h5").stat().st_mtime == mtime
     assert json.loads((tmp_path / "out" / "quasi_static.json").read_text()) == table
+
+
+def test_crossover_stages_settle_at_the_smaller_setting_then_run_both(study, tmp_path):
+    make = tmp_path / "make.toml"
+    make.write_text(SMALL)
+    args = study.argparse.Namespace(out=tmp_path, make=make, levels=[0.43, 0.41], window=0.003,
+                                    inertial_number=1e-4, ratio=10.0, fixed_z=None,
+                                    sample_every=100, crossover=0.002, crossover_levels=[0.41])
+    stages = {name: (loads_config(study.tomli_w.dumps(cfg)), after)
+              for name, cfg, after in study.stages(3, args)}
+    assert [n for n in stages if n[0] in "sx"] == ["s0.4100", "x0.4100_I1e-04",
+                                                    "x0.4100_I1e-05"]
+    settle, after = stages["s0.4100"]
+    assert after == ["to0.4100"] and Path(settle.sample.path).name == "to0.4100.h5"
+    assert settle.pressure_solution.adaptive.inertial_number == pytest.approx(1e-5)
+    assert settle.phase[0].until.porosity == pytest.approx(0.408)
+    for label, inertial in (("I1e-04", 1e-4), ("I1e-05", 1e-5)):
+        c, after = stages[f"x0.4100_{label}"]
+        assert after == ["s0.4100"] and Path(c.sample.path).name == "s0.4100.h5"
+        assert c.pressure_solution.adaptive.inertial_number == pytest.approx(inertial)
+        assert c.phase[0].until.porosity == pytest.approx(0.405)
+
+
+def test_keep_complete_runs_only_missing_windows_and_the_states_they_need(study, tmp_path):
+    make = tmp_path / "make.toml"
+    make.write_text(SMALL)
+    args = study.argparse.Namespace(out=tmp_path, make=make, levels=[0.43, 0.41], window=0.003,
+                                    inertial_number=1e-4, ratio=10.0, fixed_z=None,
+                                    sample_every=100, crossover=0.002, crossover_levels=[0.41])
+    todo = study.stages(3, args)
+    d = tmp_path / "seed3"
+    d.mkdir()
+    # the state at 41 % and every plain window are there (made by hand, say): the make
+    # and the creep to 43 % are not, and must not run
+    for name in ["to0.4100"] + [n for n, _, _ in todo if n.startswith("w")]:
+        with h5py.File(d / f"{name}.h5", "w") as h5:
+            h5.attrs["status"] = "complete"
+    with h5py.File(d / "s0.4100.h5", "w") as h5:
+        h5.attrs["status"] = "interrupted"
+    assert [n for n, _, _ in study._needed(todo, d)] == ["s0.4100", "x0.4100_I1e-04",
+                                                         "x0.4100_I1e-05"]
+
+
+def test_small_crossover_study_tabulates_both_designs(study, tmp_path, capsys):
+    make = tmp_path / "make.toml"
+    make.write_text(SMALL)
+    argv = ["-o", str(tmp_path / "out"), "--make", str(make), "--seeds", "2", "--levels", "0.43",
+            "--window", "0.002", "--workers", "1", "--crossover", "0.001"]
+    assert study.main(argv) == 0
+    table = json.loads((tmp_path / "out" / "quasi_static.json").read_text())
+    row = table["crossover"]["levels"]["0.4300"]["2"]
+    for label in ("I1e-04", "I1e-05"):
+        assert row[label]["rate_star"] > 0 and row[label]["steps"] > 0
+    assert row["I1e-05"]["steps"] > 3 * row["I1e-04"]["steps"]
+    out = capsys.readouterr().out
+    assert "crossover" in out and "(42.90-42.70 %)" in out and "both geometric mean" in out
+    with pytest.raises(SystemExit):
+        study.main(argv + ["--crossover-levels", "0.41"])
+    assert "--crossover-levels = [0.41]" in capsys.readouterr().err

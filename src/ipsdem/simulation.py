@@ -165,7 +165,7 @@ def _starting_state(cfg: Config) -> State:
     path = Path(cfg.sample.path)
     if not path.name.endswith(".checkpoint.h5"):
         path = checkpoint_path(path)
-    st = read_checkpoint(path).state
+    st = read_checkpoint(path, resume=False).state
     lateral = P.LATERAL_CYLINDER if isinstance(cfg.domain, CylinderDomain) else P.LATERAL_PERIODIC
     if int(st.box[P.LATERAL]) != lateral:
         raise ConfigError("invalid configuration:\n  domain.lateral: differs from the lateral "

@@ -75,14 +75,20 @@ def write_checkpoint(path: str | Path, state: State, progress: dict, config: str
                            "if any, is kept)") from None
 
 
-def _check_layout(path: Path, arrays: dict) -> None:
+# what a new run rebuilds from the positions and the pairs' history when it starts
+# from a saved state (State.continued): a sample need not hold them
+_REBUILT = frozenset({"row_ptr", "col_ptr", "col_pair", "pF", "pfn", "parea", "disp"})
+
+
+def _check_layout(path: Path, arrays: dict, resume: bool = True) -> None:
     """The packed arrays must have this version's layout, or the kernels would misread them."""
     from ipsdem.engine import NINFO
     from ipsdem.params import NBOX, NPAR
 
     expected = {"par": (NPAR,), "box": (NBOX,), "info": (NINFO,)}
     missing = [f.name for f in fields(State) if f.name not in arrays and
-               f.name not in _SCALARS and not f.metadata.get("scratch")]
+               f.name not in _SCALARS and not f.metadata.get("scratch") and
+               (resume or f.name not in _REBUILT)]
     wrong = [name for name, shape in expected.items()
              if name in arrays and arrays[name].shape != shape]
     if missing or wrong:
@@ -90,19 +96,26 @@ def _check_layout(path: Path, arrays: dict) -> None:
                            f"mis-sized {wrong}): it was written by another build of ipsdem")
 
 
-def read_checkpoint(path: str | Path) -> Checkpoint:
-    """Read a checkpoint; a clear :class:`ResultsError` if it is missing, corrupt or foreign."""
+def read_checkpoint(path: str | Path, resume: bool = True) -> Checkpoint:
+    """Read a checkpoint; a clear :class:`ResultsError` if it is missing, corrupt or foreign.
+
+    To resume a run (``resume``), the checkpoint must come from the same minor version,
+    which continues it bit for bit; as the sample of a new run, a state of another version
+    with the same layout will do."""
     path = Path(path)
     if not path.exists():
         raise ResultsError(f"no checkpoint {path}: the run cannot be resumed")
     try:
         with h5py.File(path, "r", locking=False) as h5:
             version = str(h5.attrs["ipsdem_version"])
-            if version.split(".")[:2] != __version__.split(".")[:2]:
+            if resume and version.split(".")[:2] != __version__.split(".")[:2]:
                 raise ResultsError(f"checkpoint {path} was written by ipsdem {version}; this is "
                                    f"ipsdem {__version__}, which cannot continue it bit for bit")
-            arrays = {name: ds[()] for name, ds in h5["state"].items()}
-            _check_layout(path, arrays)
+            known = {f.name for f in fields(State)}
+            # a sample of an older version may hold arrays this one no longer has
+            arrays = {name: ds[()] for name, ds in h5["state"].items()
+                      if resume or name in known}
+            _check_layout(path, arrays, resume)
             scalars = {name: h5.attrs[name].item() for name in _SCALARS}
             state = State(**arrays, **scalars)
             return Checkpoint(
