@@ -5,7 +5,7 @@
                                       [--fixed-z Z] [--workers 2] [--make CONFIG]
                                       [--sample-every 200] [--analyse-only]
                                       [--crossover 0.0025] [--crossover-levels 0.32,0.305]
-                                      [--keep-complete]
+                                      [--keep-complete] [--skip-time-star 2e-7]
 
 For each seed, a set-B sample is made (``time_to_solution/make_B.toml`` with
 ``[run] seed``: 4,500 spheres of radius 0.5, periodic, friction 0.6, 1 MPa;
@@ -26,6 +26,15 @@ A window that inherits the other setting's grain motion and fabric is then
 the target's in one design and the smaller setting's in the other, so an
 effect of how a window starts has opposite signs in the two; their geometric
 mean cancels it to first order and leaves the effect of the setting itself.
+
+A run that stops where its porosity crosses a level most likely stops during a
+grain-scale collapse, since that is when porosity falls fastest: the creep to
+a level leaves its kinetic energy several times its median over the run.  So
+a window starts with the rest of that collapse, at a setting other than the
+one it began in.  ``--skip-time-star TAU`` measures each window from the first
+sample at which t* has advanced by TAU (:func:`rate_after`): a collapse takes
+hardly any t*, as Z drops with it, so both settings then skip it, and about the
+same porosity.
 
 The table gives, for each level, every seed's rate* at both settings and
 their ratio, then the mean ratio with its standard deviation and standard
@@ -200,9 +209,33 @@ def run_study(args) -> None:
                     tqdm.write(f"{out['name']}: {out.get('error')}")
 
 
-def window(path: Path, level: float, width: float) -> dict | None:
+def rate_after(ts, end: float, skip: float) -> tuple[float, float]:
+    """rate* of a window measured from its first sample at which t* has advanced by
+    ``skip`` from its start, to the first crossing of porosity ``end`` after it; and the
+    porosity skipped.  A run stopped at a porosity crossing most likely stops during a
+    collapse (the porosity then falls fastest), so a window that starts from it starts with
+    the rest of that collapse; t* hardly advances in a collapse (Z drops with it), so a
+    skip in t* leaves it out at either setting (derived)."""
+    phi = np.asarray(ts["porosity"], dtype=float)
+    e = np.asarray(ts["axial_strain"], dtype=float)
+    t = np.asarray(ts["time_star"], dtype=float)
+    k0 = int(np.argmax(t - t[0] >= skip))
+    if not t[k0] - t[0] >= skip:
+        raise ValueError("the window ends before the skip")
+    below = np.flatnonzero(phi[k0:] <= end)
+    if below.size == 0 or below[0] == 0:
+        raise ValueError(f"end porosity {end} is not crossed after the skip")
+    k1 = k0 + int(below[0])
+    frac = (phi[k1 - 1] - end) / (phi[k1 - 1] - phi[k1])
+    e1 = e[k1 - 1] + frac * (e[k1] - e[k1 - 1])
+    t1 = t[k1 - 1] + frac * (t[k1] - t[k1 - 1])
+    return (e1 - e[k0]) / (t1 - t[k0]), float(phi[0] - phi[k0])
+
+
+def window(path: Path, level: float, width: float, skip: float = 0.0) -> dict | None:
     """rate*, steps and median Z of one window run (from porosity ``level`` down by
-    ``width``); None when it is not there or not done."""
+    ``width``; with ``skip``, measured as :func:`rate_after`); None when it is not there
+    or not done."""
     from ipsdem import read_results
     from ipsdem.analysis import window_rate
 
@@ -211,22 +244,27 @@ def window(path: Path, level: float, width: float) -> dict | None:
     try:
         res = read_results(path)
         ts = res.timeseries
-        rate = window_rate(res, level - width, units="star")
+        if skip > 0.0:
+            rate, skipped = rate_after(ts, level - width, skip)
+        else:
+            rate, skipped = window_rate(res, level - width, units="star"), 0.0
     except (OSError, KeyError, ValueError):
         return None
     steps = float(ts["step"][-1] - ts["step"][0])
-    return {"rate_star": rate, "steps": steps, "z_median": float(np.median(ts["z_model"]))}
+    return {"rate_star": rate, "steps": steps, "z_median": float(np.median(ts["z_model"])),
+            "skipped": skipped}
 
 
 def analyse(args) -> dict:
     labels = [s[0] for s in settings(args)]
-    table = {"levels": {}, "settings": labels, "window": args.window, "seeds": args.seeds}
+    table = {"levels": {}, "settings": labels, "window": args.window, "seeds": args.seeds,
+             "skip_time_star": args.skip_time_star}
     for level in args.levels:
         rows = {}
         for seed in args.seeds:
             d = args.out / f"seed{seed}"
-            rows[seed] = {lab: window(d / f"w{level:.4f}_{lab}.h5", level, args.window)
-                          for lab in labels}
+            rows[seed] = {lab: window(d / f"w{level:.4f}_{lab}.h5", level, args.window,
+                                      args.skip_time_star) for lab in labels}
         table["levels"][f"{level:.4f}"] = rows
     labels2 = labels[:2]
     for level in getattr(args, "crossover_levels", ()):
@@ -234,7 +272,7 @@ def analyse(args) -> dict:
         for seed in args.seeds:
             d = args.out / f"seed{seed}"
             rows[seed] = {lab: window(d / f"x{level:.4f}_{lab}.h5", level - args.crossover,
-                                      args.window) for lab in labels2}
+                                      args.window, args.skip_time_star) for lab in labels2}
         table.setdefault("crossover", {"settle": args.crossover, "levels": {}})
         table["crossover"]["levels"][f"{level:.4f}"] = rows
     return table
@@ -303,6 +341,9 @@ def print_table(table: dict) -> None:
     pooled = {lab: [] for lab in other}
     print(f"rate* over {100 * table['window']:.2f} % porosity windows from each level "
           f"(secant of strain against t*); ratio = {ref} / each other setting")
+    if table.get("skip_time_star"):
+        print(f"each window measured from where t* has advanced by {table['skip_time_star']:.3g}"
+              " (see rate_after)")
     for level, rows in table["levels"].items():
         lv = 100 * float(level)
         print(f"\nlevel {lv:.2f} %  ->  {lv - 100 * table['window']:.2f} %")
@@ -340,9 +381,12 @@ def print_table(table: dict) -> None:
             m, sd, se, n = _stats(rates[lab])
             ms, _, _, _ = _stats(steps[lab])
             cv = sd / m if n > 1 else math.nan
+            skipped = [row[lab]["skipped"] for row in rows.values() if row[lab]]
             print(f"  {lab}: mean rate* {m:.4g}, spread between seeds (cv) {100 * cv:.1f} %, "
                   f"s.e. of the mean {100 * se / m if n > 1 else math.nan:.1f} %, "
-                  f"mean steps {ms:.0f} ({n} seeds)")
+                  f"mean steps {ms:.0f} ({n} seeds)"
+                  + (f", mean porosity skipped {100 * np.mean(skipped):.3f} %"
+                     if table.get("skip_time_star") and skipped else ""))
     print("\nall levels together:")
     for lab in other:
         m, sd, se, n = _stats(pooled[lab])
@@ -370,6 +414,9 @@ def main(argv=None) -> int:
                          "setting (see above)")
     ap.add_argument("--crossover-levels", default=None,
                     help="levels with crossover windows (default: every level)")
+    ap.add_argument("--skip-time-star", type=float, default=0.0, metavar="TAU",
+                    help="measure each window from where t* has advanced by TAU (see "
+                         "rate_after; 0: from its start)")
     ap.add_argument("--keep-complete", action="store_true",
                     help="keep every complete stage's results as they are, whatever its config")
     args = ap.parse_args(argv)
@@ -381,7 +428,8 @@ def main(argv=None) -> int:
             ("--inertial-number", args.inertial_number, 0 < args.inertial_number < 1,
              "0 < I < 1"),
             ("--ratio", args.ratio, args.ratio > 1, "> 1"),
-            ("--workers", args.workers, args.workers >= 1, ">= 1")):
+            ("--workers", args.workers, args.workers >= 1, ">= 1"),
+            ("--skip-time-star", args.skip_time_star, args.skip_time_star >= 0, ">= 0")):
         if not ok:
             ap.error(f"{name} = {value}: allowed {allowed}")
     if not all(0 < lv < 0.5 for lv in args.levels) or not args.levels:

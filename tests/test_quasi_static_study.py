@@ -5,6 +5,7 @@ import json
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 
 from ipsdem.config import loads_config
@@ -155,3 +156,19 @@ def test_small_crossover_study_tabulates_both_designs(study, tmp_path, capsys):
     with pytest.raises(SystemExit):
         study.main(argv + ["--crossover-levels", "0.41"])
     assert "--crossover-levels = [0.41]" in capsys.readouterr().err
+
+
+def test_rate_after_leaves_out_a_collapse_at_the_start(study):
+    # a collapse first (0.1 % of porosity in no t*), then creep at a steady rate*
+    t = np.concatenate([np.zeros(5) + 1e-12 * np.arange(5), 1e-7 * np.arange(1, 41)])
+    creep = 2.0e3  # strain per unit t*
+    e = np.concatenate([0.0002 * np.arange(5), 0.0008 + creep * 1e-7 * np.arange(1, 41)])
+    phi = 0.32 - 0.9 * e  # porosity falls with strain
+    ts = {"porosity": phi, "axial_strain": e, "time_star": t}
+    rate, skipped = study.rate_after(ts, 0.32 - 0.9 * 0.004, 5e-8)
+    assert rate == pytest.approx(creep, rel=1e-9)
+    assert skipped == pytest.approx(0.9 * (0.0008 + creep * 1e-7), rel=1e-9)
+    whole, none = study.rate_after(ts, 0.32 - 0.9 * 0.004, 0.0)
+    assert none == 0.0 and whole > 1.2 * creep
+    with pytest.raises(ValueError, match="ends before the skip"):
+        study.rate_after(ts, 0.31, 1.0)
