@@ -5,6 +5,7 @@
                                       [--fixed-z Z] [--workers 2] [--make CONFIG]
                                       [--sample-every 200] [--analyse-only]
                                       [--crossover 0.0025] [--crossover-levels 0.32,0.305]
+                                      [--quiet 2e-7] [--quiet-levels 0.38,0.305]
                                       [--keep-complete] [--skip-time-star 2e-7]
 
 For each seed, a set-B sample is made (``time_to_solution/make_B.toml`` with
@@ -34,7 +35,11 @@ a window starts with the rest of that collapse, at a setting other than the
 one it began in.  ``--skip-time-star TAU`` measures each window from the first
 sample at which t* has advanced by TAU (:func:`rate_after`): a collapse takes
 hardly any t*, as Z drops with it, so both settings then skip it, and about the
-same porosity.
+same porosity.  ``--quiet TAU`` starts windows from such a point instead: from
+the state at each level the creep goes on at the target for t* = TAU (stage
+``q<level>``), and from there every setting runs a window of the strain that
+takes ``--window`` of porosity at constant solid volume (``u<level>_<setting>``);
+its rate* is the secant over the whole window.
 
 The table gives, for each level, every seed's rate* at both settings and
 their ratio, then the mean ratio with its standard deviation and standard
@@ -85,10 +90,11 @@ def make_config(base: dict, seed: int) -> dict:
     return cfg
 
 
-def creep_config(base: dict, source: Path, until: float, inertial_number: float | None,
+def creep_config(base: dict, source: Path, until: float | dict, inertial_number: float | None,
                  fixed_z: float | None = None, sample_every: int = 200) -> dict:
-    """Creep from ``source``'s final state down to porosity ``until`` at the stress of the
-    sample's last phase, with its domain and material."""
+    """Creep from ``source``'s final state down to porosity ``until`` (or to the phase's
+    ``until`` conditions, a dict) at the stress of the sample's last phase, with its domain
+    and material."""
     ps = {"z": 1e-13 if fixed_z is None else float(fixed_z)}
     if fixed_z is None:
         ps["scaling"] = "adaptive"
@@ -101,7 +107,8 @@ def creep_config(base: dict, source: Path, until: float, inertial_number: float 
         "pressure_solution": ps,
         "phase": [{"name": "creep", "kind": "hold", "stress": base["phase"][-1]["stress"],
                    "pressure_solution": True,
-                   "until": {"porosity": float(until), "steps": 50_000_000}}],
+                   "until": ({"porosity": float(until)} if not isinstance(until, dict)
+                             else dict(until)) | {"steps": 50_000_000}}],
         "output": {"sample_every": int(sample_every), "checkpoint_minutes": 5},
     }
 
@@ -144,8 +151,25 @@ def stages(seed: int, args) -> list[tuple[str, dict, list[str]]]:
                             creep_config(base, d / f"{settle}.h5",
                                          level - args.crossover - args.window, inertial,
                                          sample_every=args.sample_every), [settle]))
+        if level in getattr(args, "quiet_levels", ()):
+            quiet = f"q{level:.4f}"
+            out.append((quiet, creep_config(base, d / f"{to}.h5", {"time_star": args.quiet},
+                                            args.inertial_number,
+                                            sample_every=args.sample_every), [to]))
+            for label, inertial, z in settings(args):
+                out.append((f"u{level:.4f}_{label}",
+                            creep_config(base, d / f"{quiet}.h5",
+                                         {"strain": quiet_strain(level, args.window)},
+                                         inertial, z, sample_every=args.sample_every),
+                            [quiet]))
         before = to
     return out
+
+
+def quiet_strain(level: float, width: float) -> float:
+    """The axial strain that takes porosity down by ``width`` from ``level``, at constant
+    solid volume: ``d phi = (1 - phi) d e`` (derived)."""
+    return width / (1.0 - level)
 
 
 def _needed(todo: list, d: Path) -> list:
@@ -154,7 +178,7 @@ def _needed(todo: list, d: Path) -> list:
     a complete state is kept as it is, so nothing before it runs."""
     after = {name: deps for name, _, deps in todo}
     need = {name for name, _, _ in todo
-            if name[0] in "wx" and not _complete(d / f"{name}.h5")}
+            if name[0] in "wxu" and not _complete(d / f"{name}.h5")}
     for name, _, _ in reversed(todo):
         if name in need:
             need.update(a for a in after[name] if not _complete(d / f"{a}.h5"))
@@ -232,6 +256,28 @@ def rate_after(ts, end: float, skip: float) -> tuple[float, float]:
     return (e1 - e[k0]) / (t1 - t[k0]), float(phi[0] - phi[k0])
 
 
+def whole_window(path: Path) -> dict | None:
+    """rate* (the secant of strain against t* from the first sample to the last), steps,
+    median Z and porosities of a window run that ran to a strain; None when it is not there
+    or not done."""
+    from ipsdem import read_results
+
+    if not path.exists():
+        return None
+    try:
+        res = read_results(path)
+        if res.status != "complete":
+            return None
+        ts = res.timeseries
+        e, t, phi = ts["axial_strain"], ts["time_star"], ts["porosity"]
+        rate = float((e[-1] - e[0]) / (t[-1] - t[0]))
+    except (OSError, KeyError, ValueError):
+        return None
+    return {"rate_star": rate, "steps": float(ts["step"][-1] - ts["step"][0]),
+            "z_median": float(np.median(ts["z_model"])), "porosity": [float(phi[0]),
+                                                                       float(phi[-1])]}
+
+
 def window(path: Path, level: float, width: float, skip: float = 0.0) -> dict | None:
     """rate*, steps and median Z of one window run (from porosity ``level`` down by
     ``width``; with ``skip``, measured as :func:`rate_after`); None when it is not there
@@ -266,6 +312,13 @@ def analyse(args) -> dict:
             rows[seed] = {lab: window(d / f"w{level:.4f}_{lab}.h5", level, args.window,
                                       args.skip_time_star) for lab in labels}
         table["levels"][f"{level:.4f}"] = rows
+    for level in getattr(args, "quiet_levels", ()):
+        rows = {}
+        for seed in args.seeds:
+            d = args.out / f"seed{seed}"
+            rows[seed] = {lab: whole_window(d / f"u{level:.4f}_{lab}.h5") for lab in labels}
+        table.setdefault("quiet", {"time_star": args.quiet, "levels": {}})
+        table["quiet"]["levels"][f"{level:.4f}"] = rows
     labels2 = labels[:2]
     for level in getattr(args, "crossover_levels", ()):
         rows = {}
@@ -298,6 +351,36 @@ def _geometric(ratios) -> str:
 def _ratios(rows: dict, ref: str, lab: str) -> dict:
     return {seed: row[ref]["rate_star"] / row[lab]["rate_star"] for seed, row in rows.items()
             if row.get(ref) and row.get(lab)}
+
+
+def print_quiet(table: dict) -> None:
+    """Each level with quiet windows: the ratio of every setting to the target's, per seed
+    and its geometric mean; the mean porosities the windows ran between."""
+    quiet = table.get("quiet")
+    if not quiet:
+        return
+    labels = table["settings"]
+    ref, other = labels[0], labels[1:]
+    print(f"\nquiet windows: from the state after t* = {quiet['time_star']:.3g} more at {ref} "
+          f"past each level, a strain of {100 * table['window']:.2f} % porosity; "
+          f"rate* = the whole window's secant")
+    pooled = {lab: [] for lab in other}
+    for level, rows in quiet["levels"].items():
+        lv = 100 * float(level)
+        for lab in other:
+            r = _ratios(rows, ref, lab)
+            pooled[lab].extend(r.values())
+            print(f"  level {lv:.2f} %: {ref} / {lab} {_geometric(r.values())}, {len(r)} seeds")
+        for lab in labels:
+            got = [row[lab] for row in rows.values() if row.get(lab)]
+            if got:
+                phi = np.mean([g["porosity"] for g in got], axis=0)
+                print(f"  {'':14s}{lab}: mean rate* {np.mean([g['rate_star'] for g in got]):.4g},"
+                      f" mean steps {np.mean([g['steps'] for g in got]):.0f}, porosity "
+                      f"{100 * phi[0]:.3f} -> {100 * phi[1]:.3f} %")
+    if len(quiet["levels"]) > 1:
+        for lab, v in pooled.items():
+            print(f"  all quiet levels, {ref} / {lab}: {_geometric(v)}, {len(v)} pairs")
 
 
 def print_crossover(table: dict) -> None:
@@ -417,6 +500,11 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-time-star", type=float, default=0.0, metavar="TAU",
                     help="measure each window from where t* has advanced by TAU (see "
                          "rate_after; 0: from its start)")
+    ap.add_argument("--quiet", type=float, default=None, metavar="TAU",
+                    help="also quiet windows: from the state after t* = TAU more at the target "
+                         "past each level (see above)")
+    ap.add_argument("--quiet-levels", default=None,
+                    help="levels with quiet windows (default: every level)")
     ap.add_argument("--keep-complete", action="store_true",
                     help="keep every complete stage's results as they are, whatever its config")
     args = ap.parse_args(argv)
@@ -434,26 +522,29 @@ def main(argv=None) -> int:
             ap.error(f"{name} = {value}: allowed {allowed}")
     if not all(0 < lv < 0.5 for lv in args.levels) or not args.levels:
         ap.error(f"--levels = {args.levels}: allowed porosities between 0 and 0.5")
-    if args.crossover is None:
-        if args.crossover_levels is not None:
-            ap.error("--crossover-levels needs --crossover")
-        args.crossover_levels = []
-    else:
-        if not 0 < args.crossover < 0.1:
-            ap.error(f"--crossover = {args.crossover}: allowed 0 < S < 0.1")
-        given = (args.levels if args.crossover_levels is None else
-                 [float(x) for x in args.crossover_levels.split(",") if x.strip()])
+    for opt, lo, hi in (("crossover", 0.0, 0.1), ("quiet", 0.0, 1.0)):
+        value, levels = getattr(args, opt), getattr(args, f"{opt}_levels")
+        if value is None:
+            if levels is not None:
+                ap.error(f"--{opt}-levels needs --{opt}")
+            setattr(args, f"{opt}_levels", [])
+            continue
+        if not lo < value < hi:
+            ap.error(f"--{opt} = {value}: allowed {lo} < value < {hi}")
+        given = (args.levels if levels is None else
+                 [float(x) for x in levels.split(",") if x.strip()])
         bad = [x for x in given if not any(abs(x - lv) < 1e-9 for lv in args.levels)]
         if bad:
-            ap.error(f"--crossover-levels = {bad}: allowed only levels of --levels "
+            ap.error(f"--{opt}-levels = {bad}: allowed only levels of --levels "
                      f"({args.levels})")
-        args.crossover_levels = [lv for lv in args.levels
-                                 if any(abs(x - lv) < 1e-9 for x in given)]
+        setattr(args, f"{opt}_levels", [lv for lv in args.levels
+                                        if any(abs(x - lv) < 1e-9 for x in given)])
     if not args.analyse_only:
         run_study(args)
     table = analyse(args)
     print_table(table)
     print_crossover(table)
+    print_quiet(table)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "quasi_static.json").write_text(json.dumps(table, indent=1))
     return 0

@@ -120,6 +120,28 @@ def test_crossover_stages_settle_at_the_smaller_setting_then_run_both(study, tmp
         assert c.phase[0].until.porosity == pytest.approx(0.405)
 
 
+def test_quiet_stages_creep_on_for_a_time_star_then_run_each_setting_to_a_strain(study,
+                                                                                  tmp_path):
+    make = tmp_path / "make.toml"
+    make.write_text(SMALL)
+    args = study.argparse.Namespace(out=tmp_path, make=make, levels=[0.43, 0.41], window=0.003,
+                                    inertial_number=1e-4, ratio=10.0, fixed_z=2e-14,
+                                    sample_every=100, quiet=1e-7, quiet_levels=[0.43])
+    stages = {name: (loads_config(study.tomli_w.dumps(cfg)), after)
+              for name, cfg, after in study.stages(3, args)}
+    assert [n for n in stages if n[0] in "qu"] == ["q0.4300", "u0.4300_I1e-04",
+                                                    "u0.4300_I1e-05", "u0.4300_Z2e-14"]
+    quiet, after = stages["q0.4300"]
+    assert after == ["to0.4300"] and quiet.phase[0].until.time_star == 1e-7
+    assert quiet.phase[0].until.porosity is None
+    assert quiet.pressure_solution.adaptive.inertial_number == pytest.approx(1e-4)
+    for label in ("I1e-04", "I1e-05", "Z2e-14"):
+        c, after = stages[f"u0.4300_{label}"]
+        assert after == ["q0.4300"] and Path(c.sample.path).name == "q0.4300.h5"
+        assert c.phase[0].until.strain == pytest.approx(0.003 / 0.57)
+        assert c.phase[0].until.porosity is None
+
+
 def test_keep_complete_runs_only_missing_windows_and_the_states_they_need(study, tmp_path):
     make = tmp_path / "make.toml"
     make.write_text(SMALL)
@@ -144,15 +166,21 @@ def test_small_crossover_study_tabulates_both_designs(study, tmp_path, capsys):
     make = tmp_path / "make.toml"
     make.write_text(SMALL)
     argv = ["-o", str(tmp_path / "out"), "--make", str(make), "--seeds", "2", "--levels", "0.43",
-            "--window", "0.002", "--workers", "1", "--crossover", "0.001"]
+            "--window", "0.002", "--workers", "1", "--crossover", "0.001", "--quiet", "1e-7"]
     assert study.main(argv) == 0
     table = json.loads((tmp_path / "out" / "quasi_static.json").read_text())
-    row = table["crossover"]["levels"]["0.4300"]["2"]
+    for design in ("crossover", "quiet"):
+        row = table[design]["levels"]["0.4300"]["2"]
+        for label in ("I1e-04", "I1e-05"):
+            assert row[label]["rate_star"] > 0 and row[label]["steps"] > 0
+        assert row["I1e-05"]["steps"] > 3 * row["I1e-04"]["steps"]
+    # a quiet window starts below the level and runs down by about the window's width
     for label in ("I1e-04", "I1e-05"):
-        assert row[label]["rate_star"] > 0 and row[label]["steps"] > 0
-    assert row["I1e-05"]["steps"] > 3 * row["I1e-04"]["steps"]
+        start, end = table["quiet"]["levels"]["0.4300"]["2"][label]["porosity"]
+        assert start < 0.43 and start - end == pytest.approx(0.002, rel=0.1)
     out = capsys.readouterr().out
     assert "crossover" in out and "(42.90-42.70 %)" in out and "both geometric mean" in out
+    assert "quiet windows" in out
     with pytest.raises(SystemExit):
         study.main(argv + ["--crossover-levels", "0.41"])
     assert "--crossover-levels = [0.41]" in capsys.readouterr().err
