@@ -14,7 +14,8 @@ For each seed, a set-B sample is made (``time_to_solution/make_B.toml`` with
 stress of its last phase) and crept with adaptive Z at ``--inertial-number`` from the start of creep
 down to each porosity level in turn.  From the state at each level, windows
 of ``--window`` porosity are run at that target and at ``target / --ratio``
-(and, with ``--fixed-z``, at that fixed model Z).  Each window's rate* is
+(and, with ``--fixed-z``, at that fixed model Z; with ``--sample-rate``, at
+the target with the sample-rate bound on).  Each window's rate* is
 the mean over the window (``ipsdem.analysis.window_rate``, strain over t*
 between the level and the window's end).
 
@@ -90,15 +91,17 @@ def make_config(base: dict, seed: int) -> dict:
     return cfg
 
 
-def creep_config(base: dict, source: Path, until: float | dict, inertial_number: float | None,
-                 fixed_z: float | None = None, sample_every: int = 200) -> dict:
+def creep_config(base: dict, source: Path, until: float | dict,
+                 inertial_number: float | dict | None, fixed_z: float | None = None,
+                 sample_every: int = 200) -> dict:
     """Creep from ``source``'s final state down to porosity ``until`` (or to the phase's
     ``until`` conditions, a dict) at the stress of the sample's last phase, with its domain
-    and material."""
+    and material; ``inertial_number`` is the target or the whole ``[adaptive]`` table."""
     ps = {"z": 1e-13 if fixed_z is None else float(fixed_z)}
     if fixed_z is None:
         ps["scaling"] = "adaptive"
-        ps["adaptive"] = {"inertial_number": float(inertial_number)}
+        ps["adaptive"] = (dict(inertial_number) if isinstance(inertial_number, dict) else
+                          {"inertial_number": float(inertial_number)})
     domain = {k: v for k, v in base.get("domain", {}).items() if k == "lateral"}
     return {
         "sample": {"source": "checkpoint", "path": str(source)},
@@ -117,13 +120,17 @@ def _tag(x: float) -> str:
     return f"{x:.0e}".replace("+", "")
 
 
-def settings(args) -> list[tuple[str, float | None, float | None]]:
-    """(label, inertial number, fixed Z) of each window setting; the first is the target."""
+def settings(args) -> list[tuple[str, float | dict | None, float | None]]:
+    """(label, inertial number or adaptive table, fixed Z) of each window setting; the first
+    is the target."""
     out = [(f"I{_tag(args.inertial_number)}", args.inertial_number, None),
            (f"I{_tag(args.inertial_number / args.ratio)}", args.inertial_number / args.ratio,
             None)]
     if args.fixed_z is not None:
         out.append((f"Z{_tag(args.fixed_z)}", None, args.fixed_z))
+    if getattr(args, "sample_rate", False):
+        out.append((f"I{_tag(args.inertial_number)}sr",
+                    {"inertial_number": args.inertial_number, "sample_rate": True}, None))
     return out
 
 
@@ -460,6 +467,9 @@ def print_table(table: dict) -> None:
             print(f"  ratio {ref} / {lab}: mean {m:.3f}, sd {sd:.3f}, s.e. {se:.3f} ({n} seeds); "
                   f"{_geometric(ratios[lab])}")
             pooled[lab].extend(ratios[lab])
+        for lab in labels[2:]:  # each further setting against the smaller target as well
+            print(f"  ratio {lab} / {labels[1]}: "
+                  f"{_geometric(_ratios(rows, lab, labels[1]).values())}")
         for lab in labels:
             m, sd, se, n = _stats(rates[lab])
             ms, _, _, _ = _stats(steps[lab])
@@ -505,6 +515,9 @@ def main(argv=None) -> int:
                          "past each level (see above)")
     ap.add_argument("--quiet-levels", default=None,
                     help="levels with quiet windows (default: every level)")
+    ap.add_argument("--sample-rate", action="store_true",
+                    help="also windows at the target with the sample-rate bound on "
+                         "([pressure_solution.adaptive] sample_rate = true)")
     ap.add_argument("--keep-complete", action="store_true",
                     help="keep every complete stage's results as they are, whatever its config")
     args = ap.parse_args(argv)

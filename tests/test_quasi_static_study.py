@@ -200,3 +200,17 @@ def test_rate_after_leaves_out_a_collapse_at_the_start(study):
     assert none == 0.0 and whole > 1.2 * creep
     with pytest.raises(ValueError, match="ends before the skip"):
         study.rate_after(ts, 0.31, 1.0)
+
+
+def test_sample_rate_setting_runs_the_target_with_the_sample_rate_bound(study, tmp_path):
+    make = tmp_path / "make.toml"
+    make.write_text(SMALL)
+    args = study.argparse.Namespace(out=tmp_path, make=make, levels=[0.43], window=0.003,
+                                    inertial_number=1e-4, ratio=10.0, fixed_z=None,
+                                    sample_every=100, sample_rate=True)
+    stages = {name: loads_config(study.tomli_w.dumps(cfg)) for name, cfg, _ in
+              study.stages(3, args)}
+    assert list(stages)[-1] == "w0.4300_I1e-04sr"
+    adaptive = stages["w0.4300_I1e-04sr"].pressure_solution.adaptive
+    assert adaptive.sample_rate and adaptive.inertial_number == 1e-4
+    assert not stages["w0.4300_I1e-04"].pressure_solution.adaptive.sample_rate
