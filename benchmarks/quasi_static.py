@@ -247,20 +247,16 @@ def rate_after(ts, end: float, skip: float) -> tuple[float, float]:
     collapse (the porosity then falls fastest), so a window that starts from it starts with
     the rest of that collapse; t* hardly advances in a collapse (Z drops with it), so a
     skip in t* leaves it out at either setting (derived)."""
-    phi = np.asarray(ts["porosity"], dtype=float)
-    e = np.asarray(ts["axial_strain"], dtype=float)
+    from ipsdem.analysis import window_rate
+
     t = np.asarray(ts["time_star"], dtype=float)
     k0 = int(np.argmax(t - t[0] >= skip))
     if not t[k0] - t[0] >= skip:
         raise ValueError("the window ends before the skip")
-    below = np.flatnonzero(phi[k0:] <= end)
-    if below.size == 0 or below[0] == 0:
-        raise ValueError(f"end porosity {end} is not crossed after the skip")
-    k1 = k0 + int(below[0])
-    frac = (phi[k1 - 1] - end) / (phi[k1 - 1] - phi[k1])
-    e1 = e[k1 - 1] + frac * (e[k1] - e[k1 - 1])
-    t1 = t[k1 - 1] + frac * (t[k1] - t[k1 - 1])
-    return (e1 - e[k0]) / (t1 - t[k0]), float(phi[0] - phi[k0])
+    rest = {name: np.asarray(ts[name])[k0:] for name in
+            ("porosity", "axial_strain", "time_star", "z_model") if name in ts}
+    phi = np.asarray(ts["porosity"], dtype=float)
+    return window_rate(rest, end, units="star"), float(phi[0] - phi[k0])
 
 
 def whole_window(path: Path) -> dict | None:
