@@ -47,12 +47,24 @@ def study():
     return mod
 
 
-def test_every_stage_is_a_valid_config_chained_to_the_one_before(study, tmp_path):
+def stage_args(study, tmp_path, **settings):
+    """The study's arguments for stage lists on the small sample (make config written),
+    two levels and a 0.3 % window unless ``settings`` say otherwise."""
     make = tmp_path / "make.toml"
     make.write_text(SMALL)
-    args = study.argparse.Namespace(out=tmp_path, make=make, levels=[0.43, 0.41], window=0.003,
-                                    inertial_number=1e-4, ratio=10.0, fixed_z=2e-14,
-                                    sample_every=100)
+    args = dict(out=tmp_path, make=make, levels=[0.43, 0.41], window=0.003,
+                inertial_number=1e-4, ratio=10.0, fixed_z=None, sample_every=100)
+    return study.argparse.Namespace(**(args | settings))
+
+
+def stage_configs(study, args, seed=3):
+    """Each stage's validated config and the stages it waits for, by name, in order."""
+    return {name: (loads_config(study.tomli_w.dumps(cfg)), after)
+            for name, cfg, after in study.stages(seed, args)}
+
+
+def test_every_stage_is_a_valid_config_chained_to_the_one_before(study, tmp_path):
+    args = stage_args(study, tmp_path, fixed_z=2e-14)
     stages = study.stages(7, args)
     names = [s[0] for s in stages]
     assert names == ["make", "to0.4300", "w0.4300_I1e-04", "w0.4300_I1e-05", "w0.4300_Z2e-14",
@@ -100,13 +112,8 @@ def test_small_study_runs_resumes_and_tabulates(study, tmp_path, capsys):
 
 
 def test_crossover_stages_settle_at_the_smaller_setting_then_run_both(study, tmp_path):
-    make = tmp_path / "make.toml"
-    make.write_text(SMALL)
-    args = study.argparse.Namespace(out=tmp_path, make=make, levels=[0.43, 0.41], window=0.003,
-                                    inertial_number=1e-4, ratio=10.0, fixed_z=None,
-                                    sample_every=100, crossover=0.002, crossover_levels=[0.41])
-    stages = {name: (loads_config(study.tomli_w.dumps(cfg)), after)
-              for name, cfg, after in study.stages(3, args)}
+    args = stage_args(study, tmp_path, crossover=0.002, crossover_levels=[0.41])
+    stages = stage_configs(study, args)
     assert [n for n in stages if n[0] in "sx"] == ["s0.4100", "x0.4100_I1e-04",
                                                     "x0.4100_I1e-05"]
     settle, after = stages["s0.4100"]
@@ -122,13 +129,8 @@ def test_crossover_stages_settle_at_the_smaller_setting_then_run_both(study, tmp
 
 def test_quiet_stages_creep_on_for_a_time_star_then_run_each_setting_to_a_strain(study,
                                                                                   tmp_path):
-    make = tmp_path / "make.toml"
-    make.write_text(SMALL)
-    args = study.argparse.Namespace(out=tmp_path, make=make, levels=[0.43, 0.41], window=0.003,
-                                    inertial_number=1e-4, ratio=10.0, fixed_z=2e-14,
-                                    sample_every=100, quiet=1e-7, quiet_levels=[0.43])
-    stages = {name: (loads_config(study.tomli_w.dumps(cfg)), after)
-              for name, cfg, after in study.stages(3, args)}
+    args = stage_args(study, tmp_path, fixed_z=2e-14, quiet=1e-7, quiet_levels=[0.43])
+    stages = stage_configs(study, args)
     assert [n for n in stages if n[0] in "qu"] == ["q0.4300", "u0.4300_I1e-04",
                                                     "u0.4300_I1e-05", "u0.4300_Z2e-14"]
     quiet, after = stages["q0.4300"]
@@ -143,11 +145,7 @@ def test_quiet_stages_creep_on_for_a_time_star_then_run_each_setting_to_a_strain
 
 
 def test_keep_complete_runs_only_missing_windows_and_the_states_they_need(study, tmp_path):
-    make = tmp_path / "make.toml"
-    make.write_text(SMALL)
-    args = study.argparse.Namespace(out=tmp_path, make=make, levels=[0.43, 0.41], window=0.003,
-                                    inertial_number=1e-4, ratio=10.0, fixed_z=None,
-                                    sample_every=100, crossover=0.002, crossover_levels=[0.41])
+    args = stage_args(study, tmp_path, crossover=0.002, crossover_levels=[0.41])
     todo = study.stages(3, args)
     d = tmp_path / "seed3"
     d.mkdir()
@@ -203,13 +201,8 @@ def test_rate_after_leaves_out_a_collapse_at_the_start(study):
 
 
 def test_sample_rate_setting_runs_the_target_with_the_sample_rate_bound(study, tmp_path):
-    make = tmp_path / "make.toml"
-    make.write_text(SMALL)
-    args = study.argparse.Namespace(out=tmp_path, make=make, levels=[0.43], window=0.003,
-                                    inertial_number=1e-4, ratio=10.0, fixed_z=None,
-                                    sample_every=100, sample_rate=True)
-    stages = {name: loads_config(study.tomli_w.dumps(cfg)) for name, cfg, _ in
-              study.stages(3, args)}
+    args = stage_args(study, tmp_path, levels=[0.43], sample_rate=True)
+    stages = {name: cfg for name, (cfg, _) in stage_configs(study, args).items()}
     assert list(stages)[-1] == "w0.4300_I1e-04sr"
     adaptive = stages["w0.4300_I1e-04sr"].pressure_solution.adaptive
     assert adaptive.sample_rate and adaptive.inertial_number == 1e-4
