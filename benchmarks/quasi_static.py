@@ -7,6 +7,7 @@
                                       [--crossover 0.0025] [--crossover-levels 0.32,0.305]
                                       [--quiet 2e-7] [--quiet-levels 0.38,0.305]
                                       [--keep-complete] [--skip-time-star 2e-7]
+                                      [--sample-rate] [--bins 0.005] [--merge JSON]
 
 For each seed, a set-B sample is made (``time_to_solution/make_B.toml`` with
 ``[run] seed``: 4,500 spheres of radius 0.5, periodic, friction 0.6, 1 MPa;
@@ -42,6 +43,11 @@ the state at each level the creep goes on at the target for t* = TAU (stage
 takes ``--window`` of porosity at constant solid volume (``u<level>_<setting>``);
 its rate* is the secant over the whole window.
 
+A wide window (``--levels 0.38 --window 0.08``: from 38 % to 30 % in one run
+per setting) compares whole rate*-against-porosity curves, each run on its own
+trajectory from the same state; ``--bins B`` also gives each window's rate*
+in bins of ``B`` porosity (:func:`bin_rates`) and their ratios bin by bin.
+
 The table gives, for each level, every seed's rate* at both settings and
 their ratio, then the mean ratio with its standard deviation and standard
 error over the seeds, and the spread of rate* between seeds at each setting
@@ -58,7 +64,11 @@ complete stage whose config is not the one the script writes now is run
 again, unless ``--keep-complete`` keeps every complete results file as it
 is (for states made by earlier versions of a study or by hand).  With
 ``--analyse-only`` nothing runs and the table is made from what is there.
-The table is also written to ``DIR/quasi_static.json``.
+The table is also written to ``DIR/quasi_static.json``; ``--merge`` adds the
+windows of such tables from earlier studies (other machines, other sessions)
+for the seeds that have none here, so that the ensemble can grow without
+keeping the states (``benchmarks/data/quasi_static/`` keeps the tables behind
+``RESULTS.md``).
 
 Cost on a 2-core machine with two workers (about 1,000 steps/s each on 4,500
 spheres): making a sample takes about 190,000 steps and creeping it to 38 %
@@ -240,6 +250,19 @@ def run_study(args) -> None:
                     tqdm.write(f"{out['name']}: {out.get('error')}")
 
 
+def _after_skip(ts, skip: float) -> tuple[dict, float]:
+    """The samples of a window from the first at which t* has advanced by ``skip`` from its
+    start, and the porosity skipped."""
+    t = np.asarray(ts["time_star"], dtype=float)
+    k0 = int(np.argmax(t - t[0] >= skip))
+    if not t[k0] - t[0] >= skip:
+        raise ValueError("the window ends before the skip")
+    rest = {name: np.asarray(ts[name])[k0:] for name in
+            ("porosity", "axial_strain", "time_star", "z_model") if name in ts}
+    phi = np.asarray(ts["porosity"], dtype=float)
+    return rest, float(phi[0] - phi[k0])
+
+
 def rate_after(ts, end: float, skip: float) -> tuple[float, float]:
     """rate* of a window measured from its first sample at which t* has advanced by
     ``skip`` from its start, to the first crossing of porosity ``end`` after it; and the
@@ -249,14 +272,28 @@ def rate_after(ts, end: float, skip: float) -> tuple[float, float]:
     skip in t* leaves it out at either setting (derived)."""
     from ipsdem.analysis import window_rate
 
-    t = np.asarray(ts["time_star"], dtype=float)
-    k0 = int(np.argmax(t - t[0] >= skip))
-    if not t[k0] - t[0] >= skip:
-        raise ValueError("the window ends before the skip")
-    rest = {name: np.asarray(ts[name])[k0:] for name in
-            ("porosity", "axial_strain", "time_star", "z_model") if name in ts}
-    phi = np.asarray(ts["porosity"], dtype=float)
-    return window_rate(rest, end, units="star"), float(phi[0] - phi[k0])
+    rest, skipped = _after_skip(ts, skip)
+    return window_rate(rest, end, units="star"), skipped
+
+
+def bin_rates(ts, level: float, width: float, bins: float, skip: float = 0.0) -> list:
+    """rate* over each ``bins`` of porosity of a window from ``level`` down by ``width``
+    (the first bin from the window's start, or from the end of the skip, as
+    :func:`rate_after`; the others between first crossings); None for a bin the run does
+    not cover.  The rate*-against-porosity curve of one run, by the window mean of each
+    bin (``ipsdem.analysis.window_rate``)."""
+    from ipsdem.analysis import window_rate
+
+    rest = _after_skip(ts, skip)[0] if skip > 0.0 else ts
+    n = int(round(width / bins))
+    out = []
+    for k in range(n):
+        start = None if k == 0 else level - k * bins
+        try:
+            out.append(window_rate(rest, level - (k + 1) * bins, start=start, units="star"))
+        except ValueError:
+            out.append(None)
+    return out
 
 
 def whole_window(path: Path) -> dict | None:
@@ -281,10 +318,11 @@ def whole_window(path: Path) -> dict | None:
                                                                        float(phi[-1])]}
 
 
-def window(path: Path, level: float, width: float, skip: float = 0.0) -> dict | None:
+def window(path: Path, level: float, width: float, skip: float = 0.0,
+           bins: float | None = None) -> dict | None:
     """rate*, steps and median Z of one window run (from porosity ``level`` down by
-    ``width``; with ``skip``, measured as :func:`rate_after`); None when it is not there
-    or not done."""
+    ``width``; with ``skip``, measured as :func:`rate_after`), and with ``bins`` its
+    :func:`bin_rates`; None when it is not there or not done."""
     from ipsdem import read_results
     from ipsdem.analysis import window_rate
 
@@ -300,20 +338,27 @@ def window(path: Path, level: float, width: float, skip: float = 0.0) -> dict | 
     except (OSError, KeyError, ValueError):
         return None
     steps = float(ts["step"][-1] - ts["step"][0])
-    return {"rate_star": rate, "steps": steps, "z_median": float(np.median(ts["z_model"])),
-            "skipped": skipped}
+    out = {"rate_star": rate, "steps": steps, "z_median": float(np.median(ts["z_model"])),
+           "skipped": skipped}
+    if bins:
+        out["bins"] = bin_rates(ts, level, width, bins, skip)
+    return out
 
 
 def analyse(args) -> dict:
     labels = [s[0] for s in settings(args)]
-    table = {"levels": {}, "settings": labels, "window": args.window, "seeds": args.seeds,
-             "skip_time_star": args.skip_time_star}
+    from ipsdem import __version__
+
+    table = {"levels": {}, "settings": labels, "window": args.window, "seeds": list(args.seeds),
+             "skip_time_star": args.skip_time_star, "bins": getattr(args, "bins", None),
+             "version": __version__}
     for level in args.levels:
         rows = {}
         for seed in args.seeds:
             d = args.out / f"seed{seed}"
             rows[seed] = {lab: window(d / f"w{level:.4f}_{lab}.h5", level, args.window,
-                                      args.skip_time_star) for lab in labels}
+                                      args.skip_time_star, getattr(args, "bins", None))
+                          for lab in labels}
         table["levels"][f"{level:.4f}"] = rows
     for level in getattr(args, "quiet_levels", ()):
         rows = {}
@@ -331,7 +376,43 @@ def analyse(args) -> dict:
                                       args.window, args.skip_time_star) for lab in labels2}
         table.setdefault("crossover", {"settle": args.crossover, "levels": {}})
         table["crossover"]["levels"][f"{level:.4f}"] = rows
+    for path in getattr(args, "merge", None) or ():
+        merge_table(table, json.loads(Path(path).read_text()), str(path))
     return table
+
+
+def merge_table(table: dict, earlier: dict, name: str) -> None:
+    """Add the windows of an earlier study's table (its ``quasi_static.json``) for the seeds
+    that have none here, level by level, so that an ensemble grows across machines and
+    sessions from the tables alone.  The earlier table must have been measured the same
+    way (window, skip, bins, crossover settle, quiet t*)."""
+    for key in ("window", "skip_time_star", "bins"):
+        if earlier.get(key) != table.get(key):
+            raise ValueError(f"{name}: {key} = {earlier.get(key)!r}, here {table.get(key)!r}; "
+                             "tables merge only when measured the same way")
+    for section, param in (("crossover", "settle"), ("quiet", "time_star")):
+        if section in table and section in earlier and (
+                earlier[section][param] != table[section][param]):
+            raise ValueError(f"{name}: {section} {param} = {earlier[section][param]!r}, "
+                             f"here {table[section][param]!r}")
+    labels = table["settings"]
+    added = set()
+    sections = [(table["levels"], earlier.get("levels", {}))]
+    sections += [(table[sec]["levels"], earlier[sec]["levels"]) for sec in ("crossover", "quiet")
+                 if sec in table and sec in earlier]
+    for here, there in sections:
+        for level, rows in here.items():
+            for seed, row in there.get(level, {}).items():
+                seed = int(seed)
+                if any(rows.get(seed, {}).get(lab) for lab in labels):
+                    continue  # this study has the seed's own windows
+                rows[seed] = {lab: row.get(lab) for lab in labels}
+                added.add(seed)
+                if seed not in table["seeds"]:
+                    table["seeds"].append(seed)
+    # where each seed's windows come from: the version that ran them is part of the record
+    table.setdefault("merged", []).append({"table": name, "version": earlier.get("version"),
+                                           "seeds": sorted(added)})
 
 
 def _stats(values) -> tuple[float, float, float, int]:
@@ -421,6 +502,35 @@ def print_crossover(table: dict) -> None:
             print(f"  all crossover levels, {k}: {_geometric(v)}, {len(v)} pairs")
 
 
+def print_bins(table: dict) -> None:
+    """Each level with binned windows: per bin of porosity, the mean rate* of each setting
+    over the seeds and the geometric mean of the per-seed ratio target / each other."""
+    width = table.get("bins")
+    if not width:
+        return
+    labels = table["settings"]
+    ref, other = labels[0], labels[1:]
+    print(f"\nrate* in bins of {100 * width:.2f} % porosity (window mean of each bin); "
+          f"ratio = {ref} / each other setting, geometric mean over the seeds")
+    for level, rows in table["levels"].items():
+        lv = 100 * float(level)
+        print(f"  level {lv:.2f} %")
+        nbins = max((len(w["bins"]) for row in rows.values() for w in row.values()
+                     if w and w.get("bins")), default=0)
+        for k in range(nbins):
+            line = f"    {lv - 100 * k * width:6.2f}-{lv - 100 * (k + 1) * width:6.2f} %"
+            for lab in labels:
+                got = [row[lab]["bins"][k] for row in rows.values()
+                       if row.get(lab) and row[lab].get("bins") and row[lab]["bins"][k]]
+                line += f"  {lab} {np.mean(got) if got else math.nan:8.4g}"
+            for lab in other:
+                r = [row[ref]["bins"][k] / row[lab]["bins"][k] for row in rows.values()
+                     if row.get(ref) and row.get(lab) and row[ref].get("bins")
+                     and row[lab].get("bins") and row[ref]["bins"][k] and row[lab]["bins"][k]]
+                line += f"  | {ref}/{lab} {_geometric(r)}"
+            print(line)
+
+
 def print_table(table: dict) -> None:
     labels = table["settings"]
     ref, other = labels[0], labels[1:]
@@ -430,6 +540,8 @@ def print_table(table: dict) -> None:
     if table.get("skip_time_star"):
         print(f"each window measured from where t* has advanced by {table['skip_time_star']:.3g}"
               " (see rate_after)")
+    for m in table.get("merged", ()):
+        print(f"seeds {m['seeds']} from {m['table']} (ipsdem {m['version']})")
     for level, rows in table["levels"].items():
         lv = 100 * float(level)
         print(f"\nlevel {lv:.2f} %  ->  {lv - 100 * table['window']:.2f} %")
@@ -514,6 +626,11 @@ def main(argv=None) -> int:
     ap.add_argument("--sample-rate", action="store_true",
                     help="also windows at the target with the sample-rate bound on "
                          "([pressure_solution.adaptive] sample_rate = true)")
+    ap.add_argument("--bins", type=float, default=None, metavar="B",
+                    help="also rate* in bins of B porosity within each window (the curve)")
+    ap.add_argument("--merge", action="append", type=Path, metavar="JSON",
+                    help="also the windows of an earlier study's quasi_static.json for seeds "
+                         "that have none here (repeatable; see merge_table)")
     ap.add_argument("--keep-complete", action="store_true",
                     help="keep every complete stage's results as they are, whatever its config")
     args = ap.parse_args(argv)
@@ -526,7 +643,11 @@ def main(argv=None) -> int:
              "0 < I < 1"),
             ("--ratio", args.ratio, args.ratio > 1, "> 1"),
             ("--workers", args.workers, args.workers >= 1, ">= 1"),
-            ("--skip-time-star", args.skip_time_star, args.skip_time_star >= 0, ">= 0")):
+            ("--skip-time-star", args.skip_time_star, args.skip_time_star >= 0, ">= 0"),
+            ("--bins", args.bins, args.bins is None or (
+                0 < args.bins <= args.window
+                and abs(args.window / args.bins - round(args.window / args.bins)) < 1e-6),
+             "0 < B <= --window, --window a whole number of bins")):
         if not ok:
             ap.error(f"{name} = {value}: allowed {allowed}")
     if not all(0 < lv < 0.5 for lv in args.levels) or not args.levels:
@@ -552,6 +673,7 @@ def main(argv=None) -> int:
         run_study(args)
     table = analyse(args)
     print_table(table)
+    print_bins(table)
     print_crossover(table)
     print_quiet(table)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -245,3 +245,56 @@ until = {{ steps = 500 }}
     os.remove(checkpoint_path(first))
     with pytest.raises(ResultsError, match="no checkpoint"):
         Simulation(loads_config(text))
+
+
+CREEP = """
+[sample]
+source = "lattice"
+nx = 4
+ny = 4
+nz = 6
+radius = 1.0
+[domain]
+lateral = "periodic"
+[pressure_solution]
+z = 1e-10
+[[phase]]
+kind = "load"
+stress = 1e6
+damping = 0.1
+until = {{ settled = 1e-6, steps = 50000 }}
+[[phase]]
+kind = "hold"
+stress = 1e6
+pressure_solution = true
+until = {{ steps = {steps} }}
+[output]
+sample_every = 10
+"""
+
+
+def test_a_run_from_a_creeping_state_keeps_the_top_planes_motion(tmp_path):
+    """Starting from a saved state in creep, the top plane moves on with the servo's
+    feed-forward, as the spheres keep their velocities: the wall stress right after the
+    start stays within what the uninterrupted creep shows (stopping the plane there
+    unloads the sample by some 12 %)."""
+    Simulation(loads_config(CREEP.format(steps=6000))).run(tmp_path / "ref.h5", progress=False)
+    Simulation(loads_config(CREEP.format(steps=3000))).run(tmp_path / "a.h5", progress=False)
+    text = CREEP.format(steps=3000).replace(
+        'source = "lattice"\nnx = 4\nny = 4\nnz = 6\nradius = 1.0',
+        f'source = "checkpoint"\npath = "{tmp_path / "a.h5"}"')
+    text = text[:text.index("[[phase]]")] + text[text.index("[[phase]]", text.index("[[phase]]")
+                                                            + 1):]
+    first = {}
+    for stop in (False, True):
+        sim = Simulation(loads_config(text))
+        assert sim.state.box[P.VTOP] < 0.0 and sim.state.box[P.VFF] < 0.0  # compacting
+        if stop:  # as before: the plane stopped and its feed-forward cleared
+            sim.state.box[[P.VTOP, P.VFF]] = 0.0
+        sim.run(tmp_path / f"b{stop}.h5", progress=False)
+        first[stop] = np.abs(ipsdem.read_results(tmp_path / f"b{stop}.h5")["wall_stress"][:30]
+                             / 1e6 - 1).max()
+    ref = ipsdem.read_results(tmp_path / "ref.h5")["wall_stress"]
+    steady = np.abs(ref[-300:-270] / 1e6 - 1).max()  # the same 300 steps of the reference
+    assert first[False] <= 1.05 * steady and steady < 0.01
+    assert first[True] > 0.05

@@ -207,3 +207,42 @@ def test_sample_rate_setting_runs_the_target_with_the_sample_rate_bound(study, t
     adaptive = stages["w0.4300_I1e-04sr"].pressure_solution.adaptive
     assert adaptive.sample_rate and adaptive.inertial_number == 1e-4
     assert not stages["w0.4300_I1e-04"].pressure_solution.adaptive.sample_rate
+
+
+def test_bin_rates_give_each_bins_window_mean_and_none_past_the_run(study):
+    # porosity falls by 0.02 with strain at constant solid volume; rate* 1 above 37 %, 3 below
+    phi = np.linspace(0.38, 0.36, 2001)
+    e = (0.38 - phi) / 0.62
+    mid = 0.5 * (phi[1:] + phi[:-1])  # each step's rate*, by where it lies
+    t = np.concatenate([[0.0], np.cumsum(np.diff(e) / np.where(mid > 0.37, 1.0, 3.0))])
+    ts = {"porosity": phi, "axial_strain": e, "time_star": t}
+    got = study.bin_rates(ts, 0.38, 0.03, 0.01)
+    assert got[0] == pytest.approx(1.0, rel=1e-9) and got[1] == pytest.approx(3.0, rel=1e-9)
+    assert got[2] is None  # the run stops at 36 %
+    # a skip moves only the first bin's start: its rate stays the bin's own
+    skipped = study.bin_rates(ts, 0.38, 0.02, 0.01, skip=0.002)
+    assert skipped == pytest.approx([1.0, 3.0], rel=1e-9)
+
+
+def test_merge_adds_earlier_seeds_keeps_own_and_refuses_other_measures(study):
+    def w(rate):
+        return {"rate_star": rate, "steps": 1.0, "z_median": 1e-13, "skipped": 0.0}
+
+    def table(rows):
+        return {"levels": {"0.3800": rows}, "settings": ["I1e-04", "I1e-05"], "window": 0.005,
+                "seeds": sorted(rows), "skip_time_star": 2e-7, "bins": None}
+
+    here = table({0: {"I1e-04": w(2.0), "I1e-05": w(1.0)}, 1: {"I1e-04": None, "I1e-05": None}})
+    # as written to quasi_static.json: seed keys become strings
+    earlier = json.loads(json.dumps(table({0: {"I1e-04": w(9.0), "I1e-05": w(1.0)},
+                                           1: {"I1e-04": w(3.0), "I1e-05": w(2.0)},
+                                           7: {"I1e-04": w(4.0), "I1e-05": w(2.0)}})))
+    study.merge_table(here, earlier, "earlier.json")
+    rows = here["levels"]["0.3800"]
+    assert rows[0]["I1e-04"]["rate_star"] == 2.0  # its own windows stay
+    assert rows[1]["I1e-04"]["rate_star"] == 3.0 and rows[7]["I1e-05"]["rate_star"] == 2.0
+    assert sorted(here["seeds"]) == [0, 1, 7]
+    assert here["merged"] == [{"table": "earlier.json", "version": None, "seeds": [1, 7]}]
+    other = dict(earlier, skip_time_star=0.0)
+    with pytest.raises(ValueError, match="skip_time_star"):
+        study.merge_table(here, other, "other.json")

@@ -251,7 +251,9 @@ class Simulation:
         st.par[P.DAMPING] = phase.damping_value
         box = st.box
         if phase.kind in SERVO_KINDS:
-            if int(box[P.TOP_MODE]) != P.TOP_SERVO:
+            # the feed-forward carries on only from servo control into creep (a hold): the
+            # other servo phases are purely proportional and would keep it frozen
+            if int(box[P.TOP_MODE]) != P.TOP_SERVO or phase.kind != "hold":
                 box[P.VFF] = 0.0
             box[P.TOP_MODE] = P.TOP_SERVO
             target = phase.stress * (phase.high if phase.kind == "cycle" else 1.0)

@@ -26,8 +26,6 @@ from ipsdem.params import (
     MAX_SPEED,
     NWALL,
     SKIN,
-    VFF,
-    VTOP,
 )
 
 
@@ -134,9 +132,13 @@ class State:
         return st
 
     def continued(self, par, density) -> "State":
-        """This state (positions, velocities, contact history) under new parameters.
+        """This state (positions, velocities, contact history, the top plane's motion and
+        its servo's feed-forward) under new parameters.
 
-        The clock restarts at zero; masses follow the new density.
+        The clock restarts at zero; masses follow the new density.  The top plane keeps
+        its velocity as the spheres keep theirs: stopping it where a run was saved would
+        unload a sample that is still compacting (at 38 % porosity in creep, the wall
+        stress fell by 15 % within ten steps; ``benchmarks/RESULTS.md``).
         """
         st = State(**{f: (v.copy() if isinstance(v, np.ndarray) else v)
                       for f, v in self.__dict__.items()})
@@ -145,8 +147,6 @@ class State:
         st.update_masses()
         st.time, st.step = 0.0, 0
         st.info = engine.new_info()
-        st.box[VFF] = 0.0  # the old run's servo memory does not carry over
-        st.box[VTOP] = 0.0
         st.rebuild()
         st.evaluate()
         return st
