@@ -346,9 +346,9 @@ def window(path: Path, level: float, width: float, skip: float = 0.0,
 
 
 def analyse(args) -> dict:
-    labels = [s[0] for s in settings(args)]
     from ipsdem import __version__
 
+    labels = [s[0] for s in settings(args)]
     table = {"levels": {}, "settings": labels, "window": args.window, "seeds": list(args.seeds),
              "skip_time_star": args.skip_time_star, "bins": getattr(args, "bins", None),
              "version": __version__}
@@ -520,15 +520,18 @@ def print_bins(table: dict) -> None:
         for k in range(nbins):
             line = f"    {lv - 100 * k * width:6.2f}-{lv - 100 * (k + 1) * width:6.2f} %"
             for lab in labels:
-                got = [row[lab]["bins"][k] for row in rows.values()
-                       if row.get(lab) and row[lab].get("bins") and row[lab]["bins"][k]]
+                got = [v for v in (_bin(row, lab, k) for row in rows.values()) if v]
                 line += f"  {lab} {np.mean(got) if got else math.nan:8.4g}"
             for lab in other:
-                r = [row[ref]["bins"][k] / row[lab]["bins"][k] for row in rows.values()
-                     if row.get(ref) and row.get(lab) and row[ref].get("bins")
-                     and row[lab].get("bins") and row[ref]["bins"][k] and row[lab]["bins"][k]]
-                line += f"  | {ref}/{lab} {_geometric(r)}"
+                pairs = ((_bin(row, ref, k), _bin(row, lab, k)) for row in rows.values())
+                line += f"  | {ref}/{lab} {_geometric([a / b for a, b in pairs if a and b])}"
             print(line)
+
+
+def _bin(row: dict, lab: str, k: int) -> float | None:
+    """Bin ``k``'s rate* of setting ``lab`` in a seed's row; None where there is none."""
+    w = row.get(lab)
+    return w["bins"][k] if w and w.get("bins") else None
 
 
 def print_table(table: dict) -> None:

@@ -247,7 +247,7 @@ until = {{ steps = 500 }}
         Simulation(loads_config(text))
 
 
-CREEP = """
+LATTICE_LOADED = """
 [sample]
 source = "lattice"
 nx = 4
@@ -256,13 +256,15 @@ nz = 6
 radius = 1.0
 [domain]
 lateral = "periodic"
-[pressure_solution]
-z = 1e-10
 [[phase]]
 kind = "load"
 stress = 1e6
 damping = 0.1
-until = {{ settled = 1e-6, steps = 50000 }}
+until = { settled = 1e-6, steps = 50000 }
+"""
+CREEP = """
+[pressure_solution]
+z = 1e-10
 [[phase]]
 kind = "hold"
 stress = 1e6
@@ -278,13 +280,11 @@ def test_a_run_from_a_creeping_state_keeps_the_top_planes_motion(tmp_path):
     feed-forward, as the spheres keep their velocities: the wall stress right after the
     start stays within what the uninterrupted creep shows (stopping the plane there
     unloads the sample by some 12 %)."""
-    Simulation(loads_config(CREEP.format(steps=6000))).run(tmp_path / "ref.h5", progress=False)
-    Simulation(loads_config(CREEP.format(steps=3000))).run(tmp_path / "a.h5", progress=False)
-    text = CREEP.format(steps=3000).replace(
-        'source = "lattice"\nnx = 4\nny = 4\nnz = 6\nradius = 1.0',
-        f'source = "checkpoint"\npath = "{tmp_path / "a.h5"}"')
-    text = text[:text.index("[[phase]]")] + text[text.index("[[phase]]", text.index("[[phase]]")
-                                                            + 1):]
+    for name, steps in (("ref", 6000), ("a", 3000)):
+        Simulation(loads_config(LATTICE_LOADED + CREEP.format(steps=steps))).run(
+            tmp_path / f"{name}.h5", progress=False)
+    text = (f'[sample]\nsource = "checkpoint"\npath = "{tmp_path / "a.h5"}"\n'
+            '[domain]\nlateral = "periodic"\n' + CREEP.format(steps=3000))
     first = {}
     for stop in (False, True):
         sim = Simulation(loads_config(text))
