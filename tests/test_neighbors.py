@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from ipsdem import params as P
@@ -282,6 +282,8 @@ def test_state_rebuild_carries_history_by_key(sort, monkeypatch):
 @SETTINGS
 @given(st.floats(1e-3, 1e3), st.floats(0.0, 1.0, exclude_max=True),
        st.floats(0.0, 1.0, exclude_max=True))
+@example(1.0, 0.5, 0.0)  # ties at +-L/2: both give -L/2
+@example(3.0, 0.25, 0.75)
 def test_wrapped_image_equals_minimum_image_inside_the_box(length, a, b):
     """For two positions in ``[0, L)`` the branch form used by the force loop gives the
     minimum image exactly (bit for bit)."""

@@ -17,8 +17,8 @@ def minimum_image(d: float, length: float) -> float:
 def wrapped_image(d: float, length: float) -> float:
     """Shortest periodic separation of two positions that both lie in ``[0, L)``, so that
     ``|d| < L``: ``d -+ L`` beyond ``+-L/2`` (derived; equals :func:`minimum_image` there,
-    without its division and floor)."""
-    if d > 0.5 * length:
+    without its division and floor, and like it gives ``-L/2`` for a tie at ``+-L/2``)."""
+    if d >= 0.5 * length:
         return d - length
     if d < -0.5 * length:
         return d + length
