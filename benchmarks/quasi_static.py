@@ -103,11 +103,12 @@ def make_config(base: dict, seed: int) -> dict:
 
 def creep_config(base: dict, source: Path, until: float | dict,
                  inertial_number: float | dict | None, fixed_z: float | None = None,
-                 sample_every: int = 200) -> dict:
+                 sample_every: int = 200, update: str = "explicit") -> dict:
     """Creep from ``source``'s final state down to porosity ``until`` (or to the phase's
     ``until`` conditions, a dict) at the stress of the sample's last phase, with its domain
-    and material; ``inertial_number`` is the target or the whole ``[adaptive]`` table."""
-    ps = {"z": 1e-13 if fixed_z is None else float(fixed_z)}
+    and material; ``inertial_number`` is the target or the whole ``[adaptive]`` table;
+    ``update`` the dissolved overlap's (``[pressure_solution] update``)."""
+    ps = {"z": 1e-13 if fixed_z is None else float(fixed_z), "update": update}
     if fixed_z is None:
         ps["scaling"] = "adaptive"
         ps["adaptive"] = (dict(inertial_number) if isinstance(inertial_number, dict) else
@@ -148,36 +149,42 @@ def stages(seed: int, args) -> list[tuple[str, dict, list[str]]]:
     """(name, config, names it waits for) of every run of one seed, in order."""
     d = args.out / f"seed{seed}"
     base = tomllib.loads(args.make.read_text())
+    update = getattr(args, "update", "explicit")
     out = [("make", make_config(base, seed), [])]
     before = "make"
     for level in args.levels:
         to = f"to{level:.4f}"
         out.append((to, creep_config(base, d / f"{before}.h5", level, args.inertial_number,
-                                     sample_every=1000), [before]))
+                                     sample_every=1000, update=update), [before]))
         for label, inertial, z in settings(args):
             out.append((f"w{level:.4f}_{label}",
                         creep_config(base, d / f"{to}.h5", level - args.window, inertial, z,
-                                     sample_every=args.sample_every), [to]))
+                                     sample_every=args.sample_every, update=update),
+                        [to]))
         if level in getattr(args, "crossover_levels", ()):
             settle = f"s{level:.4f}"
             out.append((settle, creep_config(base, d / f"{to}.h5", level - args.crossover,
                                              args.inertial_number / args.ratio,
-                                             sample_every=args.sample_every), [to]))
+                                             sample_every=args.sample_every,
+                                             update=update), [to]))
             for label, inertial, _ in settings(args)[:2]:
                 out.append((f"x{level:.4f}_{label}",
                             creep_config(base, d / f"{settle}.h5",
                                          level - args.crossover - args.window, inertial,
-                                         sample_every=args.sample_every), [settle]))
+                                         sample_every=args.sample_every, update=update),
+                            [settle]))
         if level in getattr(args, "quiet_levels", ()):
             quiet = f"q{level:.4f}"
             out.append((quiet, creep_config(base, d / f"{to}.h5", {"time_star": args.quiet},
                                             args.inertial_number,
-                                            sample_every=args.sample_every), [to]))
+                                            sample_every=args.sample_every,
+                                            update=update), [to]))
             for label, inertial, z in settings(args):
                 out.append((f"u{level:.4f}_{label}",
                             creep_config(base, d / f"{quiet}.h5",
                                          {"strain": quiet_strain(level, args.window)},
-                                         inertial, z, sample_every=args.sample_every),
+                                         inertial, z, sample_every=args.sample_every,
+                                         update=update),
                             [quiet]))
         before = to
     return out
@@ -351,7 +358,7 @@ def analyse(args) -> dict:
     labels = [s[0] for s in settings(args)]
     table = {"levels": {}, "settings": labels, "window": args.window, "seeds": list(args.seeds),
              "skip_time_star": args.skip_time_star, "bins": getattr(args, "bins", None),
-             "version": __version__}
+             "update": getattr(args, "update", "explicit"), "version": __version__}
     for level in args.levels:
         rows = {}
         for seed in args.seeds:
@@ -385,9 +392,11 @@ def merge_table(table: dict, earlier: dict, name: str) -> None:
     """Add the windows of an earlier study's table (its ``quasi_static.json``) for the seeds
     that have none here, level by level, so that an ensemble grows across machines and
     sessions from the tables alone.  The earlier table must have been measured the same
-    way (window, skip, bins, crossover settle, quiet t*)."""
-    for key in ("window", "skip_time_star", "bins"):
-        if earlier.get(key) != table.get(key):
+    way (window, skip, bins, crossover settle, quiet t*) and with the same update of the
+    dissolved overlap (tables from before 0.4.0 used the explicit one)."""
+    for key in ("window", "skip_time_star", "bins", "update"):
+        default = "explicit" if key == "update" else None
+        if earlier.get(key, default) != table.get(key, default):
             raise ValueError(f"{name}: {key} = {earlier.get(key)!r}, here {table.get(key)!r}; "
                              "tables merge only when measured the same way")
     for section, param in (("crossover", "settle"), ("quiet", "time_star")):
@@ -626,6 +635,8 @@ def main(argv=None) -> int:
                          "past each level (see above)")
     ap.add_argument("--quiet-levels", default=None,
                     help="levels with quiet windows (default: every level)")
+    ap.add_argument("--update", choices=("explicit", "implicit"), default="explicit",
+                    help="the dissolved overlap's update in every creep run (docs/config.md)")
     ap.add_argument("--sample-rate", action="store_true",
                     help="also windows at the target with the sample-rate bound on "
                          "([pressure_solution.adaptive] sample_rate = true)")

@@ -585,7 +585,8 @@ def test_pieced_pair_pass_matches_the_contact_law_pair_by_pair(serial, monkeypat
         out = pair_force(d0, d1, d[2], st.r[i], st.r[j], u[0], u[1], u[2], *st.w[i], *st.w[j],
                          *st.hs[k], st.hd[k], par[P.KN], par[P.KS], par[P.MU],
                          int(par[P.PS_LAW]), par[P.PS_C], par[P.PS_Z], 0.0,
-                         int(par[P.ROTATION]) == P.ROTATE_RESCALE)
+                         int(par[P.ROTATION]) == P.ROTATE_RESCALE,
+                         int(par[P.PS_UPDATE]) == P.PS_UPDATE_IMPLICIT)
         touching += out[0] > 0
         assert out[1] == st.pfn[k], k  # exact
         assert (out[2], out[3], out[4]) == tuple(st.pF[k]), k

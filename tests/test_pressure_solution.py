@@ -34,8 +34,9 @@ def write_spheres(path, x, r):
 
 
 # ---------------------------------------------------------------- two spheres, constant force
+@pytest.mark.parametrize("update", ["explicit", "implicit"])
 @pytest.mark.parametrize("r1,r2", [(1.0, 1.0), (1.0, 0.6)])
-def test_two_spheres_constant_force_follow_exact_overlap(tmp_path, r1, r2):
+def test_two_spheres_constant_force_follow_exact_overlap(tmp_path, r1, r2, update):
     """Sphere 2 rests on sphere 1 on the bottom plane; gravity gives F = m2 g on the contact.
 
     The total overlap grows as ``dh/dt = C_d Z_d F / A(h)^2`` from the elastic
@@ -71,6 +72,7 @@ top = 100.0
 [pressure_solution]
 law = "diffusion"
 z = {z}
+update = "{update}"
 [[phase]]
 kind = "fixed"
 gravity = {g!r}
@@ -99,7 +101,8 @@ snapshot_every = 20000
 
 
 # ---------------------------------------------------------------- fixed overlap: relaxation
-def test_fixed_overlap_force_relaxes_exponentially(tmp_path):
+@pytest.mark.parametrize("update", ["explicit", "implicit"])
+def test_fixed_overlap_force_relaxes_exponentially(tmp_path, update):
     """A periodic chain of three spheres at fixed total overlap (no sphere can move).
 
     ``A`` is constant, so ``F(t) = F0 exp(-C_d Z_d k t / A^2)``; tolerance 1e-3.
@@ -123,6 +126,7 @@ bottom = 0.0
 top = 100.0
 [pressure_solution]
 z = {z}
+update = "{update}"
 [[phase]]
 kind = "fixed"
 pressure_solution = true
@@ -145,6 +149,59 @@ snapshot_every = 2000
         n += 1
     assert n >= 10
     assert np.linalg.norm(sim.state.x - np.array(x)) < 1e-9
+
+
+# ---------------------------------------------------------------- a contact as it forms
+def _forming_contact(dt: float, update: int, z: float, speed: float, h_end: float):
+    """Two unit spheres pressed together at ``speed`` from first touch to the overlap
+    ``h_end``, through the scalar kernel: the final normal force and the largest
+    ``delta - dx`` seen (a gap opened in the contact where it is positive)."""
+    from ipsdem.forces import pair_force
+
+    delta, gap, fn = 0.0, -math.inf, 0.0
+    for n in range(1, int(round(h_end / (speed * dt))) + 1):
+        h = speed * dt * n
+        out = pair_force(0.0, 0.0, 2.0 - h, 1.0, 1.0, 0.0, 0.0, -speed, 0.0, 0.0, 0.0,
+                         0.0, 0.0, 0.0, 0.0, 0.0, 0.0, delta, K, K, 0.0, P.PS_DIFFUSION, C_D,
+                         z, dt, False, update == P.PS_UPDATE_IMPLICIT)
+        fn, delta = out[1], out[14]
+        gap = max(gap, delta - h)
+    return fn, gap
+
+
+def test_forming_contact_implicit_update_converges_where_explicit_opens_a_gap():
+    """A contact closing at a constant speed ``v``: ``d e / dt = v - C_d Z k e / A(h)^2``
+    for its elastic overlap ``e`` at total overlap ``h = v t`` (derived).  Near first touch
+    ``A`` is tiny and the relaxation stiff.  The explicit update (paper section 3.1)
+    dissolves ``C_d Z k / (4 pi^2 r*^2 v)`` in the first step whatever ``dt``: here 0.995
+    of a radius, a gap through which the spheres pass without force.  The implicit one
+    never passes the total overlap and converges at first order to the exact force."""
+    from scipy.integrate import solve_ivp
+
+    speed, h_end = 1e-3, 1e-3
+    z = 5.9e-13  # C_d Z k dt / A^2 = 1 at h = 1e-4 for dt = 1e-4: a stiff start
+
+    def area(h):
+        return math.pi * lens_radius_sq(2.0 - h, 1.0, 1.0)
+
+    t0 = 1e-5 * h_end / speed  # from the quasi-steady elastic overlap e = v A^2 / (C_d Z k)
+    sol = solve_ivp(lambda t, e: [speed - C_D * z * K * e[0] / area(speed * t) ** 2],
+                    (t0, h_end / speed), [speed * area(speed * t0) ** 2 / (C_D * z * K)],
+                    method="Radau", rtol=1e-11, atol=1e-20)
+    exact = K * sol.y[0, -1]
+    steps = (1e-4, 5e-5, 2.5e-5)
+    errors = []
+    for dt in steps:
+        fn, gap = _forming_contact(dt, P.PS_UPDATE_IMPLICIT, z, speed, h_end)
+        assert gap <= 0.0
+        errors.append(fn / exact - 1.0)
+    assert abs(errors[-1]) < 0.03
+    for coarse, fine in zip(errors, errors[1:]):
+        assert fine / coarse == pytest.approx(0.5, abs=0.05)
+    gaps = [_forming_contact(dt, P.PS_UPDATE_EXPLICIT, z, speed, h_end)[1] for dt in steps]
+    first = C_D * z * K / (4 * math.pi**2 * 0.5**2 * speed)
+    for gap in gaps:
+        assert gap == pytest.approx(first, rel=0.01)
 
 
 # ---------------------------------------------------------------- simple cubic lattice
@@ -338,6 +395,9 @@ stress = 1e6
 pressure_solution = true
 until = { steps = 10 }
 """))
+    with pytest.raises(ConfigError, match="update"):
+        loads_config(lattice_config(extra_phases='[pressure_solution]\nz = 1e-13\n'
+                                                 'update = "euler"'))
     with pytest.raises(ConfigError, match="give 'z'"):
         loads_config(lattice_config(extra_phases='[pressure_solution]\nlaw = "diffusion"'))
     with pytest.raises(ConfigError, match="'material' and 'temperature'"):

@@ -200,6 +200,15 @@ def test_rate_after_leaves_out_a_collapse_at_the_start(study):
         study.rate_after(ts, 0.31, 1.0)
 
 
+def test_update_option_reaches_every_creep_run(study, tmp_path):
+    args = stage_args(study, tmp_path, levels=[0.43], update="implicit")
+    stages = stage_configs(study, args)
+    creeps = [cfg for name, (cfg, _) in stages.items() if name != "make"]
+    assert len(creeps) == 3 and all(c.pressure_solution.update == "implicit" for c in creeps)
+    default = stage_configs(study, stage_args(study, tmp_path, levels=[0.43]))
+    assert default["w0.4300_I1e-04"][0].pressure_solution.update == "explicit"
+
+
 def test_sample_rate_setting_runs_the_target_with_the_sample_rate_bound(study, tmp_path):
     args = stage_args(study, tmp_path, levels=[0.43], sample_rate=True)
     stages = {name: cfg for name, (cfg, _) in stage_configs(study, args).items()}
@@ -246,3 +255,6 @@ def test_merge_adds_earlier_seeds_keeps_own_and_refuses_other_measures(study):
     other = dict(earlier, skip_time_star=0.0)
     with pytest.raises(ValueError, match="skip_time_star"):
         study.merge_table(here, other, "other.json")
+    # a table without "update" is from before 0.4.0: the explicit update, as the default
+    with pytest.raises(ValueError, match="update"):
+        study.merge_table(dict(here, update="implicit"), earlier, "earlier.json")

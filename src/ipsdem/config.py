@@ -188,6 +188,10 @@ class PressureSolution(_Model):
     prefactor: PositiveFloat | None = None  # default 2 pi (diffusion), 1 (interface)
     z: PositiveFloat | None = None  # model Z (m^3/(Pa s) diffusion, m/(Pa s) interface)
     walls: bool = False
+    # how the dissolved overlap grows over a step: "explicit" (delta += V_ps dt, paper
+    # section 3.1) or "implicit" (backward Euler on the elastic overlap: never past the
+    # total overlap, so no gap opens at a forming contact; docs/config.md)
+    update: Literal["explicit", "implicit"] = "explicit"
     scaling: Literal["fixed", "adaptive"] = "fixed"
     adaptive: AdaptiveScaling = AdaptiveScaling()
     real: RealKinetics | None = None

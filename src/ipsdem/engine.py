@@ -53,6 +53,8 @@ from ipsdem.params import (
     MUW,
     PS_C,
     PS_LAW,
+    PS_UPDATE,
+    PS_UPDATE_IMPLICIT,
     PS_WALLS,
     PS_Z,
     RCYL,
@@ -270,7 +272,7 @@ def _pair_gather(k0, k1, pi, pj, q, g):
 
 
 def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z, hist_dt,
-                  rescale, periodic, lx, ly, evaluate, last, fn_limit):
+                  rescale, implicit, periodic, lx, ly, evaluate, last, fn_limit):
     """Pairs ``k0 <= k < k1`` on their own, from their gathered inputs ``g``: the force on
     the owner ``pF``, the parts ``l_i n x Ft`` ``pti`` and ``l_j n x Ft`` ``ptj`` of the
     two torques (each sphere's torque is minus the sum of its parts), the normal force,
@@ -298,7 +300,8 @@ def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
         (touch, fn, F0, F1, F2, C0, C1, C2, li, lj, area, s0, s1, s2, dl) = pair_force(
             d0, d1, g[2, q], g[3, q], g[4, q], g[5, q], g[6, q], g[7, q],
             g[8, q], g[9, q], g[10, q], g[11, q], g[12, q], g[13, q],
-            hs[0, k], hs[1, k], hs[2, k], hd[k], kn, ks, mu, law, c, z, hist_dt, rescale)
+            hs[0, k], hs[1, k], hs[2, k], hd[k], kn, ks, mu, law, c, z, hist_dt, rescale,
+            implicit)
         if not evaluate:
             hs[0, k] = s0
             hs[1, k] = s1
@@ -321,7 +324,7 @@ def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
 
 
 def _pair_pass(pi, pj, q, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
-               hist_dt, rescale, periodic, lx, ly, evaluate, last, omax):
+               hist_dt, rescale, implicit, periodic, lx, ly, evaluate, last, omax):
     """Every listed pair on its own (:func:`_pair_compute`), in pieces of ``PIECE`` pairs
     whose inputs are first gathered (:func:`_pair_gather`); ``g`` (T, NGATHER, PIECE +
     PIECE_PAD) holds one piece for each of the ``T`` threads, which share the list
@@ -336,7 +339,8 @@ def _pair_pass(pi, pj, q, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
             k1 = min(k0 + PIECE, ((t + 1) * npair) // nt)
             _pair_gather(k0, k1, pi, pj, q, gt)
             over += _pair_compute(k0, k1, gt, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu,
-                                  law, c, z, hist_dt, rescale, periodic, lx, ly, evaluate, last,
+                                  law, c, z, hist_dt, rescale, implicit, periodic, lx, ly, evaluate,
+                                  last,
                                   omax * kn)
     return over
 
@@ -406,6 +410,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
     ks = par[KS]
     mu = par[MU]
     rescale = int(par[ROTATION]) == ROTATE_RESCALE
+    implicit = int(par[PS_UPDATE]) == PS_UPDATE_IMPLICIT
     kwn = par[KWN]
     kws = par[KWS]
     muw = par[MUW]
@@ -444,7 +449,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
         vtop = box[VTOP]
         # pair pass: each pair on its own, gathered then computed in vector registers
         over = _pair_pass(pi, pj, pk, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c,
-                          z, hist_dt, rescale, periodic, lx, ly, evaluate, last, omax)
+                          z, hist_dt, rescale, implicit, periodic, lx, ly, evaluate, last, omax)
         # particle pass: walls, gravity, damping, second half kick; then, but for the
         # last step, the next step's first half kick and drift
         bad = 0  # particles too fast, not finite, or overlapping too much
@@ -483,7 +488,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
                     h, nx, ny, nz, ri, pk[i, Q_V], pk[i, Q_V + 1], pk[i, Q_V + 2],
                     pk[i, Q_W], pk[i, Q_W + 1], pk[i, Q_W + 2], vz,
                     ws[i, slot, 0], ws[i, slot, 1], ws[i, slot, 2], wd[i, slot],
-                    kwn, kws, muw, wall_law, c, z, hist_dt, rescale)
+                    kwn, kws, muw, wall_law, c, z, hist_dt, rescale, implicit)
                 if not evaluate:
                     ws[i, slot, 0] = s0
                     ws[i, slot, 1] = s1

@@ -22,6 +22,7 @@ import math
 from numba import njit
 
 from ipsdem.contact import (
+    dissolution_step,
     lens_radius_sq_from_branch,
     linear_normal_force,
     plane_radius_sq,
@@ -32,14 +33,15 @@ from ipsdem.contact import (
 
 @njit(cache=True, inline="always")
 def pair_force(d0, d1, d2, ri, rj, u0, u1, u2, wi0, wi1, wi2, wj0, wj1, wj2,
-               s0, s1, s2, delta, kn, ks, mu, law, c, z, dt, rescale):
+               s0, s1, s2, delta, kn, ks, mu, law, c, z, dt, rescale, implicit):
     """One sphere-sphere contact, separation ``d = x_i - x_j`` (minimum image), relative
     velocity of the centres ``u = v_i - v_j``, angular velocities ``w_i``, ``w_j``.
 
     ``s`` is the contact's tangential displacement and ``delta`` its dissolved
     overlap (its history); ``dt`` the step over which the history advances
     (0 to evaluate without advancing), ``rescale`` how the spring is rotated
-    (see :func:`ipsdem.contact.tangential_spring`).  Returns 15 values:
+    (see :func:`ipsdem.contact.tangential_spring`), ``implicit`` how delta advances (see
+    :func:`ipsdem.contact.dissolution_step`).  Returns 15 values:
     ``touch`` (1.0 if the spheres intersect, else 0.0 and everything else 0: the history is
     lost when the contact is, paper section 3.1), ``Fn``, the force on ``i``
     ``F`` (3), ``n x Ft`` (3), the branch lengths ``l_i``, ``l_j``, the contact
@@ -71,7 +73,8 @@ def pair_force(d0, d1, d2, ri, rj, u0, u1, u2, wi0, wi1, wi2, wj0, wj1, wj2,
         rescale)
     area = math.pi * lens_radius_sq_from_branch(ri, li)
     if law != 0:
-        delta += pressure_solution_rate(law, c, z, fn, area) * dt
+        delta += dissolution_step(pressure_solution_rate(law, c, z, fn, area), dt, fn, kn,
+                                  implicit)
     f0 = fn * nx + t0
     f1 = fn * ny + t1
     f2 = fn * nz + t2
@@ -88,7 +91,7 @@ def pair_force(d0, d1, d2, ri, rj, u0, u1, u2, wi0, wi1, wi2, wj0, wj1, wj2,
 
 @njit(cache=True, inline="always")
 def wall_force(h, nx, ny, nz, r, v0, v1, v2, w0, w1, w2, vwall_z, s0, s1, s2, delta,
-               kn, ks, mu, law, c, z, dt, rescale):
+               kn, ks, mu, law, c, z, dt, rescale, implicit):
     """One sphere-wall contact: centre at distance ``h`` from the wall, normal ``n``
     pointing from the wall into the sphere; the wall moves at ``vwall_z`` along z.
 
@@ -112,7 +115,8 @@ def wall_force(h, nx, ny, nz, r, v0, v1, v2, w0, w1, w2, vwall_z, s0, s1, s2, de
         rescale)
     if law != 0:
         area = math.pi * plane_radius_sq(r, h)
-        delta += pressure_solution_rate(law, c, z, fn, area) * dt
+        delta += dissolution_step(pressure_solution_rate(law, c, z, fn, area), dt, fn, kn,
+                                  implicit)
     return (fn, fn * nx + t0, fn * ny + t1, fn * nz + t2,
             -h * (ny * t2 - nz * t1), -h * (nz * t0 - nx * t2), -h * (nx * t1 - ny * t0),
             s0, s1, s2, delta)

@@ -34,7 +34,8 @@ SKIN = 13  # Verlet skin [m]
 MAX_SPEED = 14  # blow-up guard: largest particle speed allowed [m/s]
 MAX_OVERLAP = 15  # blow-up guard: largest elastic overlap / radius allowed [-]
 ROTATION = 16  # tangential spring into the new tangent plane: 0 project, 1 project and rescale
-NPAR = 17
+PS_UPDATE = 17  # growth of the dissolved overlap per step: 0 explicit (the paper), 1 implicit
+NPAR = 18
 
 ROTATE_PROJECT = 0
 ROTATE_RESCALE = 1
@@ -42,6 +43,9 @@ ROTATE_RESCALE = 1
 PS_OFF = 0
 PS_DIFFUSION = 1
 PS_INTERFACE = 2
+
+PS_UPDATE_EXPLICIT = 0
+PS_UPDATE_IMPLICIT = 1
 
 # --- box: boundary state ----------------------------------------------------
 LATERAL = 0  # 0: periodic in x and y, 1: rigid vertical cylinder about the z axis

@@ -89,6 +89,8 @@ class Scaling:
         if restore is None:
             state.par[P.PS_C] = self.c
             state.par[P.PS_WALLS] = 1.0 if ps.walls else 0.0
+            state.par[P.PS_UPDATE] = (P.PS_UPDATE_IMPLICIT if ps.update == "implicit"
+                                      else P.PS_UPDATE_EXPLICIT)
             state.par[P.PS_LAW] = P.PS_OFF
         self.active = False
         self.sigma_ref = float("nan")

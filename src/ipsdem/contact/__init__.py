@@ -2,12 +2,12 @@
 
 Each kernel is a small pure function of scalars; the pair and wall loops in
 :mod:`ipsdem.forces` evaluate them in the fixed order normal force ->
-tangential spring and slider -> pressure-solution rate.
+tangential spring and slider -> pressure-solution rate and step.
 """
 
 from ipsdem.contact.area import lens_radius_sq, lens_radius_sq_from_branch, plane_radius_sq
 from ipsdem.contact.normal import linear_normal_force
-from ipsdem.contact.pressure_solution import pressure_solution_rate
+from ipsdem.contact.pressure_solution import dissolution_step, pressure_solution_rate
 from ipsdem.contact.tangential import tangential_spring
 
 __all__ = [
@@ -16,5 +16,6 @@ __all__ = [
     "plane_radius_sq",
     "linear_normal_force",
     "pressure_solution_rate",
+    "dissolution_step",
     "tangential_spring",
 ]

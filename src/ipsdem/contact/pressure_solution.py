@@ -1,4 +1,4 @@
-"""Rate laws for the growth of the dissolved overlap at a contact."""
+"""Rate laws for the growth of the dissolved overlap at a contact, and its growth over a step."""
 
 from numba import njit
 
@@ -32,3 +32,24 @@ def pressure_solution_rate(law: int, c: float, z: float, fn: float, area: float)
     if law == PS_INTERFACE:
         return interface_rate(c, z, fn, area)
     return 0.0
+
+
+@njit(cache=True, inline="always")
+def dissolution_step(rate: float, dt: float, fn: float, kn: float, implicit: bool) -> float:
+    """Growth of the dissolved overlap over one step of ``dt`` at the rate ``V_ps``.
+
+    ``implicit``: ``V_ps dt / (1 + V_ps dt kn / Fn)``.  For either law ``V_ps`` is
+    proportional to ``Fn = kn (dx - delta)``, so at the step's contact area the elastic
+    overlap relaxes as ``d delta / dt = (dx - delta) / tau``; this is that equation's
+    backward-Euler step, which never takes delta past the total overlap ``dx`` (derived).
+    Otherwise ``V_ps dt``, the explicit update of paper section 3.1: where ``V_ps dt``
+    exceeds ``Fn / kn`` it dissolves more than the elastic overlap and opens a gap in a
+    loaded contact.  That happens at every contact of area below ``sqrt(C Z kn dt)``
+    (diffusion), so at every contact as it forms, where the gap it opens does not shrink
+    with ``dt`` (derived; ``benchmarks/RESULTS.md``).
+    """
+    growth = rate * dt
+    if implicit and growth > 0.0:
+        elastic = fn / kn
+        return growth * elastic / (elastic + growth)
+    return growth

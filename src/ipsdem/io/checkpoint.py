@@ -85,7 +85,9 @@ def _check_layout(path: Path, arrays: dict, resume: bool = True) -> None:
     from ipsdem.engine import NINFO
     from ipsdem.params import NBOX, NPAR
 
-    expected = {"par": (NPAR,), "box": (NBOX,), "info": (NINFO,)}
+    expected = {"box": (NBOX,)}
+    if resume:  # a new run sets its own parameters and counters (State.continued)
+        expected |= {"par": (NPAR,), "info": (NINFO,)}
     missing = [f.name for f in fields(State) if f.name not in arrays and
                f.name not in _SCALARS and not f.metadata.get("scratch") and
                (resume or f.name not in _REBUILT)]
