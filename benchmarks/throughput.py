@@ -53,12 +53,17 @@ from common import (  # noqa: E402
 )
 
 
-def ipsdem_round(p, threads: int, steps: int, warm: int, ps: bool = True) -> dict:
-    """One timed ipsdem run: a fresh state, ``warm`` untimed steps, ``steps`` timed ones."""
+def ipsdem_round(p, threads: int, steps: int, warm: int, ps: bool | str = True) -> dict:
+    """One timed ipsdem run: a fresh state, ``warm`` untimed steps, ``steps`` timed ones;
+    ``ps`` True (pressure solution on, the paper's explicit update), "implicit" (on, the
+    implicit update) or False."""
     from ipsdem import engine
+    from ipsdem import params as P
 
     set_threads(threads)
-    st = make_state(p, pressure_solution=ps)
+    st = make_state(p, pressure_solution=bool(ps))
+    if ps == "implicit":
+        st.par[P.PS_UPDATE] = P.PS_UPDATE_IMPLICIT
     contacts = state_contacts(st)
     st.advance(warm)
     st.rebuild()  # like LAMMPS's setup of a run: the timed run starts from a fresh list
@@ -91,6 +96,8 @@ def main(argv=None) -> int:
                          "(default benchmarks/data/dense4500.csv)")
     ap.add_argument("--size", type=int, default=None,
                     help="tile or crop the packing to about this many spheres (default: as is)")
+    ap.add_argument("--implicit", action="store_true",
+                    help="also time the implicit update of the dissolved overlap")
     ap.add_argument("--ps-off", action="store_true",
                     help="also time ipsdem with pressure solution off (extra rows)")
     ap.add_argument("--json", default=None, help="also write the results to this JSON file")
@@ -136,6 +143,11 @@ def main(argv=None) -> int:
 
     rows = [("ipsdem", "pressure solution on, 1 thread", 1, ("ips", 1, True)),
             ("ipsdem", "pressure solution on, 2 threads", 2, ("ips", 2, True))]
+    if args.implicit:
+        rows += [("ipsdem", "pressure solution on, implicit update, 1 thread", 1,
+                  ("ips", 1, "implicit")),
+                 ("ipsdem", "pressure solution on, implicit update, 2 threads", 2,
+                  ("ips", 2, "implicit"))]
     if args.ps_off:
         rows += [("ipsdem", "pressure solution off, 1 thread", 1, ("ips", 1, False)),
                  ("ipsdem", "pressure solution off, 2 threads", 2, ("ips", 2, False))]
