@@ -141,6 +141,18 @@ def test_resume_refuses_complete_missing_corrupt_and_foreign(tmp_path):
         f'[sample]\nsource = "checkpoint"\npath = "{out}"')
     sim = Simulation(loads_config(follow))
     np.testing.assert_array_equal(sim.state.x, start.x)
+    # also with a parameter record of another length (0.3.x had one slot fewer): a new
+    # run sets its own parameters
+    with h5py.File(ck, "a") as h5:
+        par = h5["state/par"][()]
+        del h5["state/par"]
+        h5["state/par"] = par[:-1]
+    shorter = Simulation(loads_config(follow))
+    np.testing.assert_array_equal(shorter.state.x, start.x)
+    assert len(shorter.state.par) == P.NPAR
+    with h5py.File(ck, "a") as h5:
+        del h5["state/par"]
+        h5["state/par"] = par
     # and so does one without what a start rebuilds (the transposed index came later)
     with h5py.File(ck, "a") as h5:
         del h5["state/col_ptr"], h5["state/col_pair"]

@@ -339,9 +339,8 @@ def _pair_pass(pi, pj, q, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
             k1 = min(k0 + PIECE, ((t + 1) * npair) // nt)
             _pair_gather(k0, k1, pi, pj, q, gt)
             over += _pair_compute(k0, k1, gt, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu,
-                                  law, c, z, hist_dt, rescale, implicit, periodic, lx, ly, evaluate,
-                                  last,
-                                  omax * kn)
+                                  law, c, z, hist_dt, rescale, implicit, periodic, lx, ly,
+                                  evaluate, last, omax * kn)
     return over
 
 
