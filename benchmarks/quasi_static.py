@@ -82,6 +82,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import functools
 import json
 import math
 import sys
@@ -149,42 +150,39 @@ def stages(seed: int, args) -> list[tuple[str, dict, list[str]]]:
     """(name, config, names it waits for) of every run of one seed, in order."""
     d = args.out / f"seed{seed}"
     base = tomllib.loads(args.make.read_text())
-    update = getattr(args, "update", "explicit")
+    creep = functools.partial(creep_config, update=getattr(args, "update", "explicit"))
     out = [("make", make_config(base, seed), [])]
     before = "make"
     for level in args.levels:
         to = f"to{level:.4f}"
-        out.append((to, creep_config(base, d / f"{before}.h5", level, args.inertial_number,
-                                     sample_every=1000, update=update), [before]))
+        out.append((to, creep(base, d / f"{before}.h5", level, args.inertial_number,
+                              sample_every=1000), [before]))
         for label, inertial, z in settings(args):
             out.append((f"w{level:.4f}_{label}",
-                        creep_config(base, d / f"{to}.h5", level - args.window, inertial, z,
-                                     sample_every=args.sample_every, update=update),
+                        creep(base, d / f"{to}.h5", level - args.window, inertial, z,
+                              sample_every=args.sample_every),
                         [to]))
         if level in getattr(args, "crossover_levels", ()):
             settle = f"s{level:.4f}"
-            out.append((settle, creep_config(base, d / f"{to}.h5", level - args.crossover,
-                                             args.inertial_number / args.ratio,
-                                             sample_every=args.sample_every,
-                                             update=update), [to]))
+            out.append((settle, creep(base, d / f"{to}.h5", level - args.crossover,
+                                      args.inertial_number / args.ratio,
+                                      sample_every=args.sample_every), [to]))
             for label, inertial, _ in settings(args)[:2]:
                 out.append((f"x{level:.4f}_{label}",
-                            creep_config(base, d / f"{settle}.h5",
-                                         level - args.crossover - args.window, inertial,
-                                         sample_every=args.sample_every, update=update),
+                            creep(base, d / f"{settle}.h5",
+                                  level - args.crossover - args.window, inertial,
+                                  sample_every=args.sample_every),
                             [settle]))
         if level in getattr(args, "quiet_levels", ()):
             quiet = f"q{level:.4f}"
-            out.append((quiet, creep_config(base, d / f"{to}.h5", {"time_star": args.quiet},
-                                            args.inertial_number,
-                                            sample_every=args.sample_every,
-                                            update=update), [to]))
+            out.append((quiet, creep(base, d / f"{to}.h5", {"time_star": args.quiet},
+                                     args.inertial_number,
+                                     sample_every=args.sample_every), [to]))
             for label, inertial, z in settings(args):
                 out.append((f"u{level:.4f}_{label}",
-                            creep_config(base, d / f"{quiet}.h5",
-                                         {"strain": quiet_strain(level, args.window)},
-                                         inertial, z, sample_every=args.sample_every,
-                                         update=update),
+                            creep(base, d / f"{quiet}.h5",
+                                  {"strain": quiet_strain(level, args.window)},
+                                  inertial, z, sample_every=args.sample_every),
                             [quiet]))
         before = to
     return out
@@ -394,10 +392,11 @@ def merge_table(table: dict, earlier: dict, name: str) -> None:
     sessions from the tables alone.  The earlier table must have been measured the same
     way (window, skip, bins, crossover settle, quiet t*) and with the same update of the
     dissolved overlap (tables from before 0.4.0 used the explicit one)."""
+    defaults = {"update": "explicit"}  # what a table from before that key was measured with
     for key in ("window", "skip_time_star", "bins", "update"):
-        default = "explicit" if key == "update" else None
-        if earlier.get(key, default) != table.get(key, default):
-            raise ValueError(f"{name}: {key} = {earlier.get(key)!r}, here {table.get(key)!r}; "
+        there, here = (t.get(key, defaults.get(key)) for t in (earlier, table))
+        if there != here:
+            raise ValueError(f"{name}: {key} = {there!r}, here {here!r}; "
                              "tables merge only when measured the same way")
     for section, param in (("crossover", "settle"), ("quiet", "time_star")):
         if section in table and section in earlier and (

@@ -56,6 +56,7 @@ from ipsdem.kinetics import length_exponent, rate_star, time_star
 from ipsdem.observables import height as sample_height
 
 LAW_CODES = {"off": P.PS_OFF, "diffusion": P.PS_DIFFUSION, "interface": P.PS_INTERFACE}
+UPDATE_CODES = {"explicit": P.PS_UPDATE_EXPLICIT, "implicit": P.PS_UPDATE_IMPLICIT}
 
 
 class Scaling:
@@ -89,8 +90,7 @@ class Scaling:
         if restore is None:
             state.par[P.PS_C] = self.c
             state.par[P.PS_WALLS] = 1.0 if ps.walls else 0.0
-            state.par[P.PS_UPDATE] = (P.PS_UPDATE_IMPLICIT if ps.update == "implicit"
-                                      else P.PS_UPDATE_EXPLICIT)
+            state.par[P.PS_UPDATE] = UPDATE_CODES[ps.update]
             state.par[P.PS_LAW] = P.PS_OFF
         self.active = False
         self.sigma_ref = float("nan")
