@@ -104,7 +104,7 @@ def make_config(base: dict, seed: int) -> dict:
 
 def creep_config(base: dict, source: Path, until: float | dict,
                  inertial_number: float | dict | None, fixed_z: float | None = None,
-                 sample_every: int = 200, update: str = "explicit") -> dict:
+                 sample_every: int = 200, update: str = "implicit") -> dict:
     """Creep from ``source``'s final state down to porosity ``until`` (or to the phase's
     ``until`` conditions, a dict) at the stress of the sample's last phase, with its domain
     and material; ``inertial_number`` is the target or the whole ``[adaptive]`` table;
@@ -150,7 +150,7 @@ def stages(seed: int, args) -> list[tuple[str, dict, list[str]]]:
     """(name, config, names it waits for) of every run of one seed, in order."""
     d = args.out / f"seed{seed}"
     base = tomllib.loads(args.make.read_text())
-    creep = functools.partial(creep_config, update=getattr(args, "update", "explicit"))
+    creep = functools.partial(creep_config, update=getattr(args, "update", "implicit"))
     out = [("make", make_config(base, seed), [])]
     before = "make"
     for level in args.levels:
@@ -356,7 +356,7 @@ def analyse(args) -> dict:
     labels = [s[0] for s in settings(args)]
     table = {"levels": {}, "settings": labels, "window": args.window, "seeds": list(args.seeds),
              "skip_time_star": args.skip_time_star, "bins": getattr(args, "bins", None),
-             "update": getattr(args, "update", "explicit"), "version": __version__}
+             "update": getattr(args, "update", "implicit"), "version": __version__}
     for level in args.levels:
         rows = {}
         for seed in args.seeds:
@@ -634,8 +634,9 @@ def main(argv=None) -> int:
                          "past each level (see above)")
     ap.add_argument("--quiet-levels", default=None,
                     help="levels with quiet windows (default: every level)")
-    ap.add_argument("--update", choices=("explicit", "implicit"), default="explicit",
-                    help="the dissolved overlap's update in every creep run (docs/config.md)")
+    ap.add_argument("--update", choices=("explicit", "implicit"), default="implicit",
+                    help="the dissolved overlap's update in every creep run, the fixed-Z "
+                         "ones too (default: adaptive scaling's; docs/config.md)")
     ap.add_argument("--sample-rate", action="store_true",
                     help="also windows at the target with the sample-rate bound on "
                          "([pressure_solution.adaptive] sample_rate = true)")

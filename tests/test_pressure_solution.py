@@ -386,6 +386,25 @@ temperature = 313.15
     assert sim.state.par[P.PS_Z] == pytest.approx(z_from_material("halite", 313.15) / 1e-12)
 
 
+def test_update_follows_the_scaling_unless_given():
+    """Unset, the update is the paper's explicit one with fixed Z and the implicit one with
+    adaptive Z, whose Z is far above the paper's (docs/config.md); the kernels get it."""
+    def sim(extra):
+        return Simulation(loads_config(lattice_config(
+            extra_phases="[pressure_solution]\nz = 1e-13\n" + extra)))
+
+    for extra, want in (("", P.PS_UPDATE_EXPLICIT),
+                        ('scaling = "adaptive"', P.PS_UPDATE_IMPLICIT),
+                        ('scaling = "adaptive"\nupdate = "explicit"', P.PS_UPDATE_EXPLICIT),
+                        ('update = "implicit"', P.PS_UPDATE_IMPLICIT)):
+        s = sim(extra)
+        assert s.state.par[P.PS_UPDATE] == want, extra
+        name = "implicit" if want == P.PS_UPDATE_IMPLICIT else "explicit"
+        assert s.cfg.pressure_solution.step_update == name
+        # a configuration read back from results runs the same update
+        assert loads_config(s.cfg.to_toml()).pressure_solution.step_update == name
+
+
 def test_pressure_solution_config_errors():
     with pytest.raises(ConfigError, match="pressure solution on"):
         loads_config(lattice_config(extra_phases="""

@@ -201,12 +201,15 @@ def test_rate_after_leaves_out_a_collapse_at_the_start(study):
 
 
 def test_update_option_reaches_every_creep_run(study, tmp_path):
-    args = stage_args(study, tmp_path, levels=[0.43], update="implicit")
+    args = stage_args(study, tmp_path, levels=[0.43], update="explicit")
     stages = stage_configs(study, args)
     creeps = [cfg for name, (cfg, _) in stages.items() if name != "make"]
-    assert len(creeps) == 3 and all(c.pressure_solution.update == "implicit" for c in creeps)
-    default = stage_configs(study, stage_args(study, tmp_path, levels=[0.43]))
-    assert default["w0.4300_I1e-04"][0].pressure_solution.update == "explicit"
+    assert len(creeps) == 3
+    assert all(c.pressure_solution.step_update == "explicit" for c in creeps)
+    # by default the adaptive scaling's update, in every run of the study
+    default = stage_configs(study, stage_args(study, tmp_path, levels=[0.43], fixed_z=3e-14))
+    assert all(cfg.pressure_solution.step_update == "implicit"
+               for name, (cfg, _) in default.items() if name != "make")
 
 
 def test_sample_rate_setting_runs_the_target_with_the_sample_rate_bound(study, tmp_path):
@@ -255,6 +258,6 @@ def test_merge_adds_earlier_seeds_keeps_own_and_refuses_other_measures(study):
     other = dict(earlier, skip_time_star=0.0)
     with pytest.raises(ValueError, match="skip_time_star"):
         study.merge_table(here, other, "other.json")
-    # a table without "update" is from before 0.4.0: the explicit update, as the default
+    # a table without "update" is from before 0.4.0, whose studies ran the explicit update
     with pytest.raises(ValueError, match="update"):
         study.merge_table(dict(here, update="implicit"), earlier, "earlier.json")

@@ -190,8 +190,9 @@ class PressureSolution(_Model):
     walls: bool = False
     # how the dissolved overlap grows over a step: "explicit" (delta += V_ps dt, paper
     # section 3.1) or "implicit" (backward Euler on the elastic overlap: never past the
-    # total overlap, so no gap opens at a forming contact; docs/config.md)
-    update: Literal["explicit", "implicit"] = "explicit"
+    # total overlap, so no gap opens at a forming contact; docs/config.md); unset, it
+    # follows the scaling (``step_update``)
+    update: Literal["explicit", "implicit"] | None = None
     scaling: Literal["fixed", "adaptive"] = "fixed"
     adaptive: AdaptiveScaling = AdaptiveScaling()
     real: RealKinetics | None = None
@@ -212,6 +213,15 @@ class PressureSolution(_Model):
         if self.prefactor is not None:
             return self.prefactor
         return 2.0 * math.pi if self.law == "diffusion" else 1.0
+
+    @property
+    def step_update(self) -> str:
+        """The update in force: ``update``, else implicit with adaptive scaling (whose Z is
+        far above the paper's, and the explicit update's gap at a forming contact grows with
+        Z; benchmarks/RESULTS.md) and explicit, the paper's, with fixed."""
+        if self.update is not None:
+            return self.update
+        return "implicit" if self.scaling == "adaptive" else "explicit"
 
 
 # --- phases -----------------------------------------------------------------

@@ -90,7 +90,7 @@ class Scaling:
         if restore is None:
             state.par[P.PS_C] = self.c
             state.par[P.PS_WALLS] = 1.0 if ps.walls else 0.0
-            state.par[P.PS_UPDATE] = UPDATE_CODES[ps.update]
+            state.par[P.PS_UPDATE] = UPDATE_CODES[ps.step_update]
             state.par[P.PS_LAW] = P.PS_OFF
         self.active = False
         self.sigma_ref = float("nan")
