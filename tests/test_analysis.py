@@ -388,6 +388,28 @@ def test_through_a_results_file(tmp_path, rng):
     assert pdfs[0.35].values.mean() == pytest.approx(1.0)
 
 
+def test_window_rate_on_a_reference_height_agrees_between_a_run_and_its_continuation():
+    """A run continued from a saved state measures strain from its own, lower start: the
+    same compaction gives a rate larger by the ratio of the heights, unless both take the
+    strain relative to one reference porosity."""
+    h = lambda t: 1.0 / (1.0 + 0.02 * t)  # the height of one compaction (constant solid)
+    phi_of = lambda hh: 1.0 - 0.62 / hh  # porosity 38 % at height 1
+    t = np.linspace(0.0, 10.0, 4001)
+    first = {"porosity": phi_of(h(t)), "axial_strain": 1.0 - h(t), "time_star": t}
+    tc = t + 4.0  # the continuation from the state at t = 4
+    cont = {"porosity": phi_of(h(tc)), "axial_strain": 1.0 - h(tc) / h(4.0),
+            "time_star": t}
+    lo, hi = float(phi_of(h(9.0))), float(phi_of(h(6.0)))
+    own = window_rate(first, lo, start=hi), window_rate(cont, lo, start=hi)
+    assert own[1] / own[0] == pytest.approx(1.0 / h(4.0), rel=1e-6)  # 8 % larger
+    ref = [window_rate(ts, lo, start=hi, reference=0.38) for ts in (first, cont)]
+    assert ref[0] == pytest.approx(own[0], rel=1e-9)  # the first run's own reference
+    assert ref[1] == pytest.approx(ref[0], rel=1e-6)
+    # the reference may be any porosity; the rates scale with its height
+    at = window_rate(cont, lo, start=hi, reference=float(phi_of(h(4.0))))
+    assert at == pytest.approx(own[1], rel=1e-9)
+
+
 def test_window_rate_is_the_secant_and_counts_a_collapse_by_its_strain():
     phi0 = 0.38
     t = np.linspace(0.0, 10.0, 2001)

@@ -268,7 +268,7 @@ def rate_curve(source, units: str = "model", *, bins=None, window: int | None = 
 
 
 def window_rate(source, end: float, start: float | None = None, units: str = "star",
-                phase=None) -> float:
+                phase=None, reference: float | None = None) -> float:
     """Mean strain rate over a porosity window: ``(e_end - e_start) / (t_end - t_start)``.
 
     ``start``/``end`` are the first crossings (as in the module docstring) of the
@@ -279,6 +279,15 @@ def window_rate(source, end: float, start: float | None = None, units: str = "st
     adds its strain in a short time, and the secant counts it by that strain,
     while the slope of a fit over the window depends on where in it the
     collapse falls.  Raises ValueError when the run does not reach ``end``.
+
+    The strain is the run's own, relative to its height at its start; a run
+    that starts from another run's saved state at a lower porosity measures
+    the same compaction as a larger rate, by the ratio of the two heights (3 %
+    from 38 % to 36 %).  ``reference``, a porosity, takes the strain relative
+    to the height at that porosity instead, so that runs that start at
+    different porosities compare: the rate times
+    ``H_start / H_ref = (1 - phi_ref) / ((1 - phi) (1 - e))`` at any sample
+    (derived, as :func:`strain_from_porosity`).
     """
     ts = timeseries_of(source)
     mask = select_samples(source, phase)
@@ -303,7 +312,8 @@ def window_rate(source, end: float, start: float | None = None, units: str = "st
             raise ValueError(f"end porosity {end} must be below start {start}")
         t0, e0 = (float(v[0]) for v in _crossings(phi, (t, e), np.array([start])))
     t1, e1 = (float(v[0]) for v in _crossings(phi, (t, e), np.array([end])))
-    return (e1 - e0) / (t1 - t0)
+    scale = 1.0 if reference is None else (1.0 - reference) / ((1.0 - phi[0]) * (1.0 - e[0]))
+    return scale * (e1 - e0) / (t1 - t0)
 
 
 def interp_log_rate(curve_porosity, curve_rate, porosities):
