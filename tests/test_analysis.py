@@ -408,6 +408,8 @@ def test_window_rate_on_a_reference_height_agrees_between_a_run_and_its_continua
     # the reference may be any porosity; the rates scale with its height
     at = window_rate(cont, lo, start=hi, reference=float(phi_of(h(4.0))))
     assert at == pytest.approx(own[1], rel=1e-9)
+    with pytest.raises(ValueError, match="reference = 1.2"):
+        window_rate(cont, lo, start=hi, reference=1.2)
 
 
 def test_window_rate_is_the_secant_and_counts_a_collapse_by_its_strain():

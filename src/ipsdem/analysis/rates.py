@@ -289,6 +289,8 @@ def window_rate(source, end: float, start: float | None = None, units: str = "st
     ``H_start / H_ref = (1 - phi_ref) / ((1 - phi) (1 - e))`` at any sample
     (derived, as :func:`strain_from_porosity`).
     """
+    if reference is not None and not 0.0 <= reference < 1.0:
+        raise ValueError(f"reference = {reference}: a porosity, in [0, 1)")
     ts = timeseries_of(source)
     mask = select_samples(source, phase)
     phi = np.asarray(ts["porosity"], dtype=float)[mask]
