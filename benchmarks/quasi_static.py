@@ -94,6 +94,9 @@ import tomli_w
 
 HERE = Path(__file__).resolve().parent
 MAKE_B = HERE / "time_to_solution" / "make_B.toml"
+# the dissolved overlap's update in every creep run of a study, the fixed-Z ones too:
+# adaptive scaling's default, so that all settings compare on one update
+UPDATE = "implicit"
 
 
 def make_config(base: dict, seed: int) -> dict:
@@ -104,7 +107,7 @@ def make_config(base: dict, seed: int) -> dict:
 
 def creep_config(base: dict, source: Path, until: float | dict,
                  inertial_number: float | dict | None, fixed_z: float | None = None,
-                 sample_every: int = 200, update: str = "implicit") -> dict:
+                 sample_every: int = 200, update: str = UPDATE) -> dict:
     """Creep from ``source``'s final state down to porosity ``until`` (or to the phase's
     ``until`` conditions, a dict) at the stress of the sample's last phase, with its domain
     and material; ``inertial_number`` is the target or the whole ``[adaptive]`` table;
@@ -150,7 +153,7 @@ def stages(seed: int, args) -> list[tuple[str, dict, list[str]]]:
     """(name, config, names it waits for) of every run of one seed, in order."""
     d = args.out / f"seed{seed}"
     base = tomllib.loads(args.make.read_text())
-    creep = functools.partial(creep_config, update=getattr(args, "update", "implicit"))
+    creep = functools.partial(creep_config, update=getattr(args, "update", UPDATE))
     out = [("make", make_config(base, seed), [])]
     before = "make"
     for level in args.levels:
@@ -356,7 +359,7 @@ def analyse(args) -> dict:
     labels = [s[0] for s in settings(args)]
     table = {"levels": {}, "settings": labels, "window": args.window, "seeds": list(args.seeds),
              "skip_time_star": args.skip_time_star, "bins": getattr(args, "bins", None),
-             "update": getattr(args, "update", "implicit"), "version": __version__}
+             "update": getattr(args, "update", UPDATE), "version": __version__}
     for level in args.levels:
         rows = {}
         for seed in args.seeds:
@@ -634,7 +637,7 @@ def main(argv=None) -> int:
                          "past each level (see above)")
     ap.add_argument("--quiet-levels", default=None,
                     help="levels with quiet windows (default: every level)")
-    ap.add_argument("--update", choices=("explicit", "implicit"), default="implicit",
+    ap.add_argument("--update", choices=("explicit", "implicit"), default=UPDATE,
                     help="the dissolved overlap's update in every creep run, the fixed-Z "
                          "ones too (default: adaptive scaling's; docs/config.md)")
     ap.add_argument("--sample-rate", action="store_true",
