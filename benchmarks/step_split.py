@@ -31,7 +31,7 @@ def main() -> int:
 
     from ipsdem import engine
     from ipsdem.params import DT, KN, KS, LATERAL, LATERAL_PERIODIC, LX, LY, MAX_OVERLAP, MU
-    from ipsdem.params import PS_C, PS_LAW, PS_Z
+    from ipsdem.params import PS_C, PS_LAW, PS_UPDATE, PS_UPDATE_IMPLICIT, PS_Z
     from ipsdem.params import ROTATE_RESCALE, ROTATION
 
     set_threads(args.threads)
@@ -50,8 +50,9 @@ def main() -> int:
     call = (st.pi, st.pj, st.packed, st._gather_buffer(loop).copy(), hs.copy(), st.hd.copy(),
             pF.copy(), pti.copy(), ptj.copy(), st.pfn.copy(), st.parea.copy(), par[KN], par[KS],
             par[MU], int(par[PS_LAW]), par[PS_C], par[PS_Z], par[DT],
-            int(par[ROTATION]) == ROTATE_RESCALE, int(box[LATERAL]) == LATERAL_PERIODIC, box[LX],
-            box[LY], False, False, par[MAX_OVERLAP])
+            int(par[ROTATION]) == ROTATE_RESCALE, int(par[PS_UPDATE]) == PS_UPDATE_IMPLICIT,
+            int(box[LATERAL]) == LATERAL_PERIODIC, box[LX], box[LY], False, False,
+            par[MAX_OVERLAP])
     pair_pass(*call)
     npair = st.pj.shape[0]
     print(f"{st.n} spheres, {npair} pairs ({npair / st.n:.2f} a sphere), {args.threads} "
