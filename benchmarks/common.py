@@ -343,9 +343,9 @@ def state_contacts(st) -> float:
 
 def machine_info() -> dict:
     info = {"python": platform.python_version(), "cpus": os.cpu_count()}
+    fields = {}
     try:
         out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
-        fields = {}
         for line in out.splitlines():
             if ":" in line:
                 k, v = line.split(":", 1)
@@ -365,9 +365,16 @@ def machine_info() -> dict:
         pass
     import numba
     import numpy
+    from llvmlite import binding as llvm
 
     import ipsdem
 
+    # "AMD EPYC" names no generation: the compiler's CPU and the widest vectors say how
+    # many pairs the pair pass computes at once (8 with AVX-512, 4 with AVX2)
+    info["llvm_cpu"] = llvm.get_host_cpu_name()
+    flags = set(fields.get("Flags", "").split())
+    info["vectors"] = ("AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags
+                       else "?" if not flags else "SSE/AVX")
     info["ipsdem"] = ipsdem.__version__
     try:
         src = Path(ipsdem.__file__).resolve().parent
@@ -391,7 +398,8 @@ def load_average() -> str:
 def describe_machine(info: dict) -> str:
     cores = info.get("cores", "?")
     hv = f", VM ({info['hypervisor']})" if info.get("hypervisor") else ""
-    return (f"{info.get('model', '?')}: {cores} cores, {info.get('cpus')} logical CPUs, "
+    return (f"{info.get('model', '?')} ({info.get('llvm_cpu', '?')}, "
+            f"{info.get('vectors', '?')}): {cores} cores, {info.get('cpus')} logical CPUs, "
             f"{info.get('affinity', '?')} usable{hv}; Python {info['python']}, numba "
             f"{info['numba']}, numpy {info['numpy']}, ipsdem {info['ipsdem']} "
             f"(git {info.get('ipsdem_git', '?')})")

@@ -234,11 +234,16 @@ AHEAD = 16
 #: inputs of a pair gathered from its two spheres: ``d = x_i - x_j`` (3), ``r_i``,
 #: ``r_j``, ``v_i - v_j`` (3), ``w_i`` (3), ``w_j`` (3)
 NGATHER = 14
+#: distance between two inputs' rows in a thread's flat gather buffer: a compile-time
+#: constant, so that all 14 rows are addressed from one register (a 2-D buffer's rows each
+#: take a pointer of their own, which the vectorised loop spills: 1-5 % of a step on a
+#: 4-wide AVX2 machine, benchmarks/RESULTS.md)
+GROW = PIECE + PIECE_PAD
 
 
 def _pair_gather(k0, k1, pi, pj, q, g):
     """Gather the inputs of pairs ``k0 <= k < k1`` from their spheres' packed records ``q``
-    into ``g[:, k - k0]``.
+    into the flat buffer ``g``: input ``r`` of pair ``k`` at ``g[r * GROW + k - k0]``.
 
     Compiled without the no-alias flag, so that it stays a loop of scalar loads:
     on the machines measured these beat the vector gather instructions the
@@ -255,20 +260,20 @@ def _pair_gather(k0, k1, pi, pj, q, g):
         i = pi[k]
         j = pj[k]
         c = k - k0
-        g[0, c] = q[i, Q_X] - q[j, Q_X]
-        g[1, c] = q[i, Q_X + 1] - q[j, Q_X + 1]
-        g[2, c] = q[i, Q_X + 2] - q[j, Q_X + 2]
-        g[3, c] = q[i, Q_R]
-        g[4, c] = q[j, Q_R]
-        g[5, c] = q[i, Q_V] - q[j, Q_V]
-        g[6, c] = q[i, Q_V + 1] - q[j, Q_V + 1]
-        g[7, c] = q[i, Q_V + 2] - q[j, Q_V + 2]
-        g[8, c] = q[i, Q_W]
-        g[9, c] = q[i, Q_W + 1]
-        g[10, c] = q[i, Q_W + 2]
-        g[11, c] = q[j, Q_W]
-        g[12, c] = q[j, Q_W + 1]
-        g[13, c] = q[j, Q_W + 2]
+        g[c] = q[i, Q_X] - q[j, Q_X]
+        g[GROW + c] = q[i, Q_X + 1] - q[j, Q_X + 1]
+        g[2 * GROW + c] = q[i, Q_X + 2] - q[j, Q_X + 2]
+        g[3 * GROW + c] = q[i, Q_R]
+        g[4 * GROW + c] = q[j, Q_R]
+        g[5 * GROW + c] = q[i, Q_V] - q[j, Q_V]
+        g[6 * GROW + c] = q[i, Q_V + 1] - q[j, Q_V + 1]
+        g[7 * GROW + c] = q[i, Q_V + 2] - q[j, Q_V + 2]
+        g[8 * GROW + c] = q[i, Q_W]
+        g[9 * GROW + c] = q[i, Q_W + 1]
+        g[10 * GROW + c] = q[i, Q_W + 2]
+        g[11 * GROW + c] = q[j, Q_W]
+        g[12 * GROW + c] = q[j, Q_W + 1]
+        g[13 * GROW + c] = q[j, Q_W + 2]
 
 
 def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z, hist_dt,
@@ -292,14 +297,18 @@ def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
         # an unsigned index: no wrap-around code for negative indices, which would stop
         # the compiler from loading and storing several pairs at once
         k = base + np.uint64(q)
-        d0 = g[0, q]
-        d1 = g[1, q]
+        d0 = g[q]
+        d1 = g[GROW + q]
         if periodic:
             d0 = wrapped_image(d0, lx)
             d1 = wrapped_image(d1, ly)
+        ri = g[3 * GROW + q]
+        rj = g[4 * GROW + q]
         (touch, fn, F0, F1, F2, C0, C1, C2, li, lj, area, s0, s1, s2, dl) = pair_force(
-            d0, d1, g[2, q], g[3, q], g[4, q], g[5, q], g[6, q], g[7, q],
-            g[8, q], g[9, q], g[10, q], g[11, q], g[12, q], g[13, q],
+            d0, d1, g[2 * GROW + q], ri, rj,
+            g[5 * GROW + q], g[6 * GROW + q], g[7 * GROW + q],
+            g[8 * GROW + q], g[9 * GROW + q], g[10 * GROW + q],
+            g[11 * GROW + q], g[12 * GROW + q], g[13 * GROW + q],
             hs[0, k], hs[1, k], hs[2, k], hd[k], kn, ks, mu, law, c, z, hist_dt, rescale,
             implicit)
         if not evaluate:
@@ -319,15 +328,15 @@ def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
         pfn[k] = fn
         if last:
             parea[k] = area
-        over += fn > fn_limit * min(g[3, q], g[4, q])
+        over += fn > fn_limit * min(ri, rj)
     return over
 
 
 def _pair_pass(pi, pj, q, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
                hist_dt, rescale, implicit, periodic, lx, ly, evaluate, last, omax):
     """Every listed pair on its own (:func:`_pair_compute`), in pieces of ``PIECE`` pairs
-    whose inputs are first gathered (:func:`_pair_gather`); ``g`` (T, NGATHER, PIECE +
-    PIECE_PAD) holds one piece for each of the ``T`` threads, which share the list
+    whose inputs are first gathered (:func:`_pair_gather`); ``g`` (T, NGATHER * GROW)
+    holds one piece for each of the ``T`` threads, which share the list
     equally.  Returns the number of pairs over the blow-up limit (``omax``, the largest
     elastic overlap over the radius)."""
     npair = pj.shape[0]

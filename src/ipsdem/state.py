@@ -84,7 +84,7 @@ class State:
     # scratch of the pair pass, not saved: the torque parts l_i n x Ft and l_j n x Ft (P, 3)
     pti: np.ndarray = field(default=None, metadata={"scratch": True})
     ptj: np.ndarray = field(default=None, metadata={"scratch": True})
-    # and each thread's gathered inputs of one piece of the list (T, NGATHER, PIECE + PIECE_PAD)
+    # and each thread's gathered inputs of one piece of the list (T, NGATHER * GROW)
     gather: np.ndarray = field(default=None, metadata={"scratch": True})
     # the loop's working copy of each sphere during a call (N, engine.PACKED)
     packed: np.ndarray = field(default=None, metadata={"scratch": True})
@@ -240,7 +240,7 @@ class State:
     def _gather_buffer(self, loop) -> np.ndarray:
         """The pair pass's scratch for the gathered inputs: one piece for each thread."""
         nt = numba.get_num_threads() if loop is engine.advance_parallel else 1
-        shape = (nt, engine.NGATHER, engine.PIECE + engine.PIECE_PAD)
+        shape = (nt, engine.NGATHER * engine.GROW)
         if self.gather is None or self.gather.shape != shape:
             self.gather = np.zeros(shape)
         return self.gather
