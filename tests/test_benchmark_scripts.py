@@ -5,6 +5,7 @@ here rather than when its figure is next needed.
 """
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -31,9 +32,10 @@ def test_throughput_without_lammps_reports_both_thread_counts(tmp_path):
     out = tmp_path / "tp.json"
     _run("throughput.py", "--no-lammps", "--steps", "20", "--repeat", "1", "--warmup", "2",
          "--json", str(out))
-    rows = json.loads(out.read_text())
-    text = json.dumps(rows)
-    assert "1 thread" in text and "2 threads" in text
+    rates = json.loads(out.read_text())["rates"]
+    for threads in ("1 thread", "2 threads"):
+        timed = rates[f"pressure solution on, {threads}"]
+        assert len(timed) == 1 and all(math.isfinite(v) and v > 0 for v in timed)
 
 
 @pytest.mark.slow
@@ -41,4 +43,9 @@ def test_scaling_on_two_small_sizes(tmp_path):
     out = tmp_path / "sc.json"
     _run("scaling.py", "--sizes", "1000,4500", "--steps", "5", "--repeat", "1", "--warmup", "2",
          "--threads", "1", "--no-memory", "--no-compile-check", "--json", str(out))
-    assert out.stat().st_size > 0
+    result = json.loads(out.read_text())
+    assert result["sizes"]["1000"]["n"] == 998  # the periodic crop, reloaded
+    assert result["sizes"]["4500"]["n"] == 4500
+    for size in ("1000", "4500"):
+        per_ps = result["timing"][size]["1"]["per_ps"]
+        assert math.isfinite(per_ps) and per_ps > 0
