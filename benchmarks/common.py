@@ -279,11 +279,13 @@ def time_step(r: np.ndarray) -> float:
     return DT_FACTOR * math.sqrt(m_min / STIFFNESS)
 
 
-def make_par_box(p: Packing, pressure_solution: bool = True):
+def make_par_box(p: Packing, pressure_solution: bool = True, inner_list: bool = True):
     """Packed ``par`` and ``box`` for the benchmark: linear springs, friction 0.6, walls
     frictionless, no damping, no gravity, top plane fixed; diffusion-controlled pressure
-    solution at sphere-sphere contacts when asked."""
+    solution at sphere-sphere contacts when asked; the inner list's margin ipsdem's default
+    (``inner_list``) or none (one list, within the skin)."""
     from ipsdem import params as P
+    from ipsdem.neighbors import MARGIN_OF_SKIN
 
     par = P.empty_par()
     box = P.empty_box()
@@ -295,6 +297,7 @@ def make_par_box(p: Packing, pressure_solution: bool = True):
     par[P.MUW] = WALL_FRICTION
     par[P.DT] = time_step(p.r)
     par[P.SKIN] = SKIN_FACTOR * float(p.r.min())
+    par[P.MARGIN] = MARGIN_OF_SKIN * par[P.SKIN] if inner_list else 0.0
     par[P.MAX_SPEED] = 1e6
     par[P.MAX_OVERLAP] = 0.5
     if pressure_solution:
@@ -311,10 +314,10 @@ def make_par_box(p: Packing, pressure_solution: bool = True):
     return par, box
 
 
-def make_state(p: Packing, pressure_solution: bool = True):
+def make_state(p: Packing, pressure_solution: bool = True, inner_list: bool = True):
     from ipsdem.state import State
 
-    par, box = make_par_box(p, pressure_solution)
+    par, box = make_par_box(p, pressure_solution, inner_list)
     return State.create(p.x, p.r, DENSITY, par, box)
 
 

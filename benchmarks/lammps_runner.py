@@ -15,7 +15,9 @@ damping (zero damping coefficients), friction 0.6 between spheres, periodic in
 x and y, frictionless planes at the bottom and top as one ``fix wall/gran
 granular`` (the classic ``fix wall/gran hooke*`` forms of this LAMMPS
 version have a tangential-friction bug), no gravity, the same time step and
-Verlet skin, neighbour lists rebuilt when some atom moved half the skin.
+Verlet skin, neighbour lists rebuilt when some atom moved half the skin; two more
+configurations run LAMMPS with ipsdem's inner-list margin as its skin, so that its list
+holds the pairs ipsdem's step computes.
 In SI units LAMMPS prints no "Performance:" line: the rate is
 ``steps * atoms / loop time`` from its "Loop time of ..." line.
 """
@@ -30,7 +32,17 @@ import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from common import DENSITY, FRICTION, STIFFNESS, WALL_FRICTION, Packing, time_step
+from common import (
+    DENSITY,
+    FRICTION,
+    SKIN_FACTOR,
+    STIFFNESS,
+    WALL_FRICTION,
+    Packing,
+    time_step,
+)
+
+from ipsdem.neighbors import MARGIN_OF_SKIN
 
 DEFAULT_VENVS = ("/tmp/lmpvenv",)
 INSTALL_HINT = ("python3.11 -m venv /tmp/lmpvenv && /tmp/lmpvenv/bin/pip install "
@@ -54,13 +66,22 @@ class Config:
     pair: str  # "classic" (gran/hooke/history) or "granular"
     cores: int
     mode: str  # "serial", "omp", "mpi"
+    skin_factor: float = SKIN_FACTOR  # Verlet skin over r_min
 
+
+#: ipsdem's inner-list margin over r_min: LAMMPS with this as its skin lists the pairs
+#: that ipsdem's step computes (its own list, rebuilt when an atom moved half of it)
+SMALL_SKIN = MARGIN_OF_SKIN * SKIN_FACTOR
 
 CONFIGS = (
     Config("gran/hooke/history, 1 core", "classic", 1, "serial"),
     Config("gran/hooke/history/omp, 2 OpenMP threads", "classic", 2, "omp"),
     Config("gran/hooke/history, 2 MPI ranks", "classic", 2, "mpi"),
     Config("granular hooke+linear_history, 1 core", "granular", 1, "serial"),
+    Config("gran/hooke/history, 1 core, skin = ipsdem's margin", "classic", 1, "serial",
+           SMALL_SKIN),
+    Config("gran/hooke/history, 2 MPI ranks, skin = ipsdem's margin", "classic", 2, "mpi",
+           SMALL_SKIN),
 )
 
 
@@ -128,10 +149,11 @@ def write_data(p: Packing, path: Path) -> Path:
                              title=f"ipsdem benchmark packing {p.name}")
 
 
-def input_script(p: Packing, data: Path, pair: str, warm_steps: int, steps: int) -> str:
+def input_script(p: Packing, data: Path, pair: str, warm_steps: int, steps: int,
+                 skin_factor: float = SKIN_FACTOR) -> str:
     k = repr(STIFFNESS)
     dt = repr(time_step(p.r))
-    skin = repr(0.2 * float(p.r.min()))
+    skin = repr(skin_factor * float(p.r.min()))
     if pair == "classic":
         # Kn Kt gamma_n gamma_t xmu dampflag: no normal or tangential damping
         pair_lines = (f"pair_style gran/hooke/history {k} {k} 0.0 0.0 {FRICTION!r} 0\n"
@@ -192,7 +214,7 @@ def run_config(lmp: Lammps, cfg: Config, p: Packing, data: Path, workdir: Path,
                warm_steps: int, steps: int, timeout: float | None = None) -> LammpsRun:
     """Run one configuration in a fresh LAMMPS process; the timed run is the last one."""
     script = workdir / f"in.{cfg.pair}"
-    script.write_text(input_script(p, data, cfg.pair, warm_steps, steps))
+    script.write_text(input_script(p, data, cfg.pair, warm_steps, steps, cfg.skin_factor))
     env = dict(lmp.env)
     env["OMP_NUM_THREADS"] = str(cfg.cores if cfg.mode == "omp" else 1)
     cmd = [lmp.lmp, "-nocite", "-log", "none", "-in", str(script)]

@@ -53,15 +53,17 @@ from common import (  # noqa: E402
 )
 
 
-def ipsdem_round(p, threads: int, steps: int, warm: int, ps: bool | str = True) -> dict:
+def ipsdem_round(p, threads: int, steps: int, warm: int, ps: bool | str = True,
+                 inner_list: bool = True) -> dict:
     """One timed ipsdem run: a fresh state, ``warm`` untimed steps, ``steps`` timed ones;
     ``ps`` True (pressure solution on, the paper's explicit update), "implicit" (on, the
-    implicit update) or False."""
+    implicit update) or False; the step given the inner list (the default) or, without
+    ``inner_list``, every pair within the skin."""
     from ipsdem import engine
     from ipsdem import params as P
 
     set_threads(threads)
-    st = make_state(p, pressure_solution=bool(ps))
+    st = make_state(p, pressure_solution=bool(ps), inner_list=inner_list)
     if ps == "implicit":
         st.par[P.PS_UPDATE] = P.PS_UPDATE_IMPLICIT
     contacts = state_contacts(st)
@@ -100,6 +102,9 @@ def main(argv=None) -> int:
                     help="also time the implicit update of the dissolved overlap")
     ap.add_argument("--ps-off", action="store_true",
                     help="also time ipsdem with pressure solution off (extra rows)")
+    ap.add_argument("--one-list", action="store_true",
+                    help="also time ipsdem with one list (no inner list: the step computes "
+                         "every pair within the skin; extra rows)")
     ap.add_argument("--json", default=None, help="also write the results to this JSON file")
     args = ap.parse_args(argv)
     if args.steps < 1 or args.repeat < 1 or args.warmup < 1:
@@ -151,6 +156,11 @@ def main(argv=None) -> int:
     if args.ps_off:
         rows += [("ipsdem", "pressure solution off, 1 thread", 1, ("ips", 1, False)),
                  ("ipsdem", "pressure solution off, 2 threads", 2, ("ips", 2, False))]
+    if args.one_list:
+        rows += [("ipsdem", "pressure solution on, one list, 1 thread", 1,
+                  ("ips", 1, True, False)),
+                 ("ipsdem", "pressure solution on, one list, 2 threads", 2,
+                  ("ips", 2, True, False))]
     if lmp:
         from lammps_runner import CONFIGS, run_config, write_data
 
@@ -167,7 +177,8 @@ def main(argv=None) -> int:
                 if label in failed:
                     continue
                 if spec[0] == "ips":
-                    out = ipsdem_round(p, spec[1], args.steps, args.warmup, ps=spec[2])
+                    out = ipsdem_round(p, spec[1], args.steps, args.warmup, ps=spec[2],
+                                       inner_list=spec[3] if len(spec) > 3 else True)
                     results[label].append(out["rate"])
                     extra[label] = {"rebuilds": out["rebuilds"], "ke": out["kinetic_energy"],
                                     "contacts": out["contacts"], "loop": out["kernel"]}
@@ -186,19 +197,19 @@ def main(argv=None) -> int:
 
     med = {k: median(v) if v else None for k, v in results.items()}
     print()
-    head = (f"{'code':7} {'configuration':48} {'cores':>5} {'particle-steps/s':>17} "
+    head = (f"{'code':7} {'configuration':58} {'cores':>5} {'particle-steps/s':>17} "
             f"{'min .. max':>19} {'rebuilds':>8} {'KE end [J]':>11}")
     print(head)
     print("-" * len(head))
     for code, label, cores, _ in rows:
         v = results[label]
         if not v:
-            print(f"{code:7} {label:48} {cores:>5} {'failed':>17}")
+            print(f"{code:7} {label:58} {cores:>5} {'failed':>17}")
             continue
         e = extra[label]
         rng = f"{fmt_rate(min(v))} .. {fmt_rate(max(v))}"
         ke = e.get("ke")
-        print(f"{code:7} {label:48} {cores:>5} {fmt_rate(med[label]):>17} {rng:>19} "
+        print(f"{code:7} {label:58} {cores:>5} {fmt_rate(med[label]):>17} {rng:>19} "
               f"{e.get('rebuilds') if e.get('rebuilds') is not None else '-':>8} "
               f"{(f'{ke:.4g}' if ke is not None else '-'):>11}")
     print("(M = 10^6; median over rounds; rebuilds = neighbour-list builds during the last "
@@ -227,6 +238,22 @@ def main(argv=None) -> int:
         ratios["ipsdem_2threads_over_lammps_fastest_2cores"] = ips2 / lmp2[best2]
         print(f"ipsdem 2 threads / fastest LAMMPS on 2 cores ({best2}): "
               f"{ips2 / lmp2[best2]:.2f}")
+    # the same ratios round by round, each against the LAMMPS runs of its own round, which
+    # a drift of the machine's speed from round to round hits alike
+    for key, label, lmps in (("1thread", rows[0][1], lmp1), ("2threads", rows[1][1], lmp2)):
+        per = [results[label][k] / max(results[c][k] for c in lmps)
+               for k in range(len(results[label]))
+               if lmps and all(len(results[c]) > k for c in lmps)]
+        if per:
+            ratios[f"per_round_{key}"] = per
+            print(f"  round by round, {label} / fastest LAMMPS of the round: "
+                  + ", ".join(f"{x:.2f}" for x in per))
+    if args.one_list:
+        for th in (1, 2):
+            a_ = med[f"pressure solution on, {th} thread{'s' if th > 1 else ''}"]
+            b_ = med[f"pressure solution on, one list, {th} thread{'s' if th > 1 else ''}"]
+            ratios[f"inner_over_one_list_{th}"] = a_ / b_
+            print(f"ipsdem inner list / one list, {th} thread(s): {a_ / b_:.2f}")
     if not lmp:
         print(f"LAMMPS: {lmp_why}")
     print(f"load average at end: {load1} (a load above ~0.3 before the start means other "

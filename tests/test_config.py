@@ -84,7 +84,8 @@ def test_non_positive_or_non_finite_stiffness_rejected(value):
 @settings(max_examples=60, deadline=None)
 @given(key=st.text(alphabet=string.ascii_lowercase + "_", min_size=1, max_size=12))
 def test_any_unknown_key_in_run_table_is_rejected(key):
-    known = {"seed", "dt", "dt_factor", "skin", "threads", "max_speed", "max_overlap"}
+    known = {"seed", "dt", "dt_factor", "skin", "list_margin", "threads", "max_speed",
+             "max_overlap"}
     data = with_value(("run", key), 1)
     if key in known:
         parse_config(data)

@@ -326,6 +326,7 @@ class Run(_Model):
     dt: PositiveFloat | None = None
     dt_factor: Annotated[float, Field(gt=0.0, le=0.5)] = 0.1
     skin: PositiveFloat | None = None  # default 0.2 * r_min
+    list_margin: PositiveFloat | None = None  # default neighbors.MARGIN_OF_SKIN * skin
     threads: Annotated[int, Field(ge=0)] = 0  # 0: all cores
     max_speed: PositiveFloat | None = None  # blow-up guard; default 0.1 r_min / dt
     max_overlap: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
@@ -447,8 +448,9 @@ def periodic_size(cfg: Config) -> tuple[float, float]:
                       "domain unless the sample is a lattice")
 
 
-def check_geometry(cfg: Config, r_max: float, skin: float) -> None:
-    """Checks that need the sample: the periodic box must hold two cut-offs."""
+def check_geometry(cfg: Config, r_max: float, skin: float, margin: float | None = None) -> None:
+    """Checks that need the sample: the periodic box must hold two cut-offs; the inner
+    list's margin lies below the skin."""
     if isinstance(cfg.domain, PeriodicDomain) and cfg.domain.size is not None:
         need = 2.0 * (2.0 * r_max + skin)
         for axis, length in zip("xy", cfg.domain.size):
@@ -460,3 +462,6 @@ def check_geometry(cfg: Config, r_max: float, skin: float) -> None:
                 )
     if not math.isfinite(skin) or skin <= 0:
         raise ConfigError(f"invalid configuration:\n  run.skin: must be > 0 (got {skin})")
+    if margin is not None and not 0.0 < margin < skin:
+        raise ConfigError(f"invalid configuration:\n  run.list_margin: must lie in (0, run.skin = "
+                          f"{skin:.6g}) (got {margin:.6g})")

@@ -1,8 +1,10 @@
 """The compiled time-step loop.
 
 One call of :func:`advance` runs many steps without returning to Python.  It
-returns early when the neighbour list must be rebuilt (some particle moved
-more than half the skin) or when the state blows up.  One step, in order:
+returns early when the neighbour list must be picked again (some particle
+moved more than half the inner list's margin, or of the skin where there is no
+inner list: :func:`ipsdem.neighbors.trigger_distance`) or when the state blows
+up.  One step, in order:
 
 1. half kick and drift (velocity Verlet, translation and rotation), periodic
    wrap; the top plane moves by its velocity;
@@ -32,6 +34,7 @@ from numba import njit, prange
 from numba.core.compiler import Compiler
 
 from ipsdem.forces import local_damping, pair_force, wall_force
+from ipsdem.neighbors import trigger_distance
 from ipsdem.params import (
     AREA,
     DAMPING,
@@ -47,6 +50,7 @@ from ipsdem.params import (
     LATERAL_PERIODIC,
     LX,
     LY,
+    MARGIN,
     MAX_OVERLAP,
     MAX_SPEED,
     MU,
@@ -187,8 +191,8 @@ def _half_kick(i, q, f0, f1, f2, t0, t1, t2, half):
 @njit(cache=True, inline="always")
 def _kick_drift(i, q, f0, f1, f2, t0, t1, t2, half, dt, periodic, lx, ly, lim2):
     """First half kick (force ``f``, torque ``t``) and drift of particle ``i`` (its packed
-    record ``q``); 1 if it has now moved more than half the skin since the last rebuild,
-    else 0."""
+    record ``q``); 1 if it has now moved more than ``sqrt(lim2)`` (half the margin) since
+    the list was picked, else 0."""
     _half_kick(i, q, f0, f1, f2, t0, t1, t2, half)
     for d in range(3):
         dd = q[i, Q_V + d] * dt
@@ -386,9 +390,9 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
 
     Arrays: positions ``x``, velocities ``v``, angular velocities ``w``,
     forces ``f`` and torques ``t`` (N, 3); ``disp`` (N, 3) displacement since
-    the last rebuild; ``r``, ``m``, ``inv_m``, ``inv_i`` (N,); ``pk`` (N, PACKED)
-    scratch: the loop's working copy of the spheres (see ``PACKED``).  The list as
-    built by :func:`ipsdem.neighbors.build_pairs` (owners ``pi``, partners
+    the list was picked; ``r``, ``m``, ``inv_m``, ``inv_i`` (N,); ``pk`` (N, PACKED)
+    scratch: the loop's working copy of the spheres (see ``PACKED``).  The (inner) list as
+    picked by :func:`ipsdem.neighbors.inner_pairs` (owners ``pi``, partners
     ``pj``, rows ``row_ptr``, the transposed index ``col_ptr``, ``col_pair``), with
     history ``hs`` (3, P) tangential displacement and ``hd`` (P,) dissolved
     overlap; ``g`` scratch for the pair pass (see :func:`_pair_pass`); the pair
@@ -411,7 +415,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
     nwall = 2 if periodic else 3
     lx = box[LX]
     ly = box[LY]
-    lim2 = (0.5 * par[SKIN]) ** 2
+    lim2 = (0.5 * trigger_distance(par[SKIN], par[MARGIN])) ** 2
     vmax2 = par[MAX_SPEED] ** 2
     omax = par[MAX_OVERLAP]
     kn = par[KN]
@@ -441,7 +445,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
         info[INFO_DRIFTED] = 0.0
     for step in range(max(nsteps, 1) if evaluate else nsteps):
         if step == 0:  # later steps drift in the particle pass of the step before
-            moved = 0  # particles that have moved more than half the skin since the rebuild
+            moved = 0  # particles that have moved more than half the margin since the pick
             if not evaluate and not drifted:
                 for i in prange(n):
                     moved += _kick_drift(i, pk, f[i, 0], f[i, 1], f[i, 2], t[i, 0], t[i, 1],

@@ -15,6 +15,22 @@ particle's forces over its row and then over its partner pairs, a gather
 with no writes shared between particles (derived): the parallel loop needs
 no atomic writes, and every particle's forces are added in an order fixed
 by the list alone, the same bit for bit for any number of threads.
+
+Two lists, one inside the other (a two-level Verlet list, derived).  The
+step computes every pair it is given in full, so a pair that is listed but
+apart costs as much as a contact; in a dense packing a third of the pairs
+within the skin are apart.  :func:`build_pairs` lists the pairs within the
+skin (the outer list); :func:`inner_pairs` picks from it those closer than
+``r_i + r_j + margin`` with ``margin`` below the skin, and those with contact
+history, and the step is given only these.  While no particle has moved more
+than ``margin / 2`` since the inner list was picked, a pair left out cannot
+touch: its centres were at least ``r_i + r_j + margin`` apart.  The outer list
+stays valid while no particle has moved more than ``skin / 2`` since it was
+built; an inner list is picked again from it only while every particle's
+displacement since then is at most ``(skin - margin) / 2``
+(:func:`outer_list_holds`), so that it covers the next inner period too.  A
+pair left out is apart, with zero history and zero force, so the step gives
+the same forces, summed in the same order, as with the outer list.
 """
 
 import math
@@ -182,6 +198,63 @@ def build_pairs(x, r, box, skin):
             pi[k] = i
     col_ptr, col_pair = _bucket(pj, n)
     return pi, pj, row_ptr, col_ptr, col_pair
+
+
+#: the inner list's margin as a fraction of the skin, unless the configuration sets it
+#: (``run.list_margin``); chosen by measurement (``benchmarks/RESULTS.md``)
+MARGIN_OF_SKIN = 0.1
+
+
+@njit(cache=True, inline="always")
+def trigger_distance(skin, margin):
+    """The displacement after which the pairs the step is given must be picked again: the
+    inner list's margin if it is set and below the skin, else the skin (one list)."""
+    if 0.0 < margin < skin:
+        return margin
+    return skin
+
+
+@njit(cache=True, parallel=True)
+def _near(x, r, periodic, lx, ly, opi, opj, margin, keep):
+    near = np.empty(opi.shape[0], dtype=np.bool_)
+    for k in prange(opi.shape[0]):
+        near[k] = keep[k] or _within(x, r, opi[k], opj[k], periodic, lx, ly, margin)
+    return near
+
+
+@njit(cache=True)
+def inner_pairs(x, r, box, opi, opj, margin, keep):
+    """The pairs of the outer list ``opi``, ``opj`` closer than ``r_i + r_j + margin``, or
+    with ``keep`` set (those with contact history), in the outer list's order.
+
+    Returns ``(sel, pi, pj, row_ptr, col_ptr, col_pair)``: the index of each picked pair in
+    the outer list, then the picked list in the form of :func:`build_pairs`.
+    """
+    n = x.shape[0]
+    periodic = int(box[LATERAL]) == LATERAL_PERIODIC
+    near = _near(x, r, periodic, box[LX], box[LY], opi, opj, margin, keep)
+    sel = np.flatnonzero(near)
+    pi = opi[sel]
+    pj = opj[sel]
+    row_ptr = np.zeros(n + 1, dtype=np.int64)
+    for k in range(pi.shape[0]):
+        row_ptr[pi[k] + 1] += 1
+    for i in range(n):
+        row_ptr[i + 1] += row_ptr[i]
+    col_ptr, col_pair = _bucket(pj, n)
+    return sel, pi, pj, row_ptr, col_ptr, col_pair
+
+
+@njit(cache=True, parallel=True)
+def outer_list_holds(odisp, skin, margin):
+    """Whether the outer list covers one more inner period: every particle's displacement
+    since it was built at most ``(skin - margin) / 2`` (see the module's notes)."""
+    lim = 0.5 * (skin - margin)
+    lim2 = lim * lim
+    worst = 0.0
+    for i in prange(odisp.shape[0]):
+        worst = max(worst, odisp[i, 0] ** 2 + odisp[i, 1] ** 2 + odisp[i, 2] ** 2)
+    return worst <= lim2
 
 
 @njit(cache=True)

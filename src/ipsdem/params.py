@@ -35,7 +35,8 @@ MAX_SPEED = 14  # blow-up guard: largest particle speed allowed [m/s]
 MAX_OVERLAP = 15  # blow-up guard: largest elastic overlap / radius allowed [-]
 ROTATION = 16  # tangential spring into the new tangent plane: 0 project, 1 project and rescale
 PS_UPDATE = 17  # growth of the dissolved overlap per step: 0 explicit (the paper), 1 implicit
-NPAR = 18
+MARGIN = 18  # inner-list margin [m], below SKIN; 0 (or >= SKIN): one list, no inner one
+NPAR = 19
 
 ROTATE_PROJECT = 0
 ROTATE_RESCALE = 1

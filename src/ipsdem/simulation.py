@@ -34,6 +34,7 @@ from ipsdem.config import (
 from ipsdem.engine import INFO_SERVO_COUNT, INFO_SERVO_ERR, INFO_SERVO_SUM
 from ipsdem.io.checkpoint import Checkpoint, checkpoint_path, write_checkpoint
 from ipsdem.io.results import TIMESERIES, ResultsWriter
+from ipsdem.neighbors import MARGIN_OF_SKIN
 from ipsdem.sample import make_sample
 from ipsdem.scaling import Scaling
 from ipsdem.space import top_area
@@ -53,6 +54,7 @@ class Derived:
     dt: float
     t_c: float
     skin: float
+    margin: float
     r_min: float
     r_mean: float
     m_mean: float
@@ -74,6 +76,8 @@ class Derived:
         r_min = float(r.min())
         r_mean = float(r.mean())
         skin = cfg.run.skin if cfg.run.skin is not None else 0.2 * r_min
+        margin = (cfg.run.list_margin if cfg.run.list_margin is not None
+                  else MARGIN_OF_SKIN * skin)
         # servo gain (derived): the wall closes the fraction alpha of the force
         # error of one contact, (2 r_mean)^2 * d_sigma, per step against k_wall
         gain = cfg.servo.gain_factor * (2.0 * r_mean) ** 2 / (walls.stiffness * dt)
@@ -85,8 +89,8 @@ class Derived:
             layers = max(1.0, height / (2.0 * r_mean))
             integral = int(round(layers / cfg.servo.gain_factor))
         m_mean = float(np.mean(sphere_mass(r, mat.density)))
-        return Derived(dt=dt, t_c=t_c, skin=skin, r_min=r_min, r_mean=r_mean, m_mean=m_mean,
-                       gain=gain, k_max=k_max, integral_steps=integral)
+        return Derived(dt=dt, t_c=t_c, skin=skin, margin=margin, r_min=r_min, r_mean=r_mean,
+                       m_mean=m_mean, gain=gain, k_max=k_max, integral_steps=integral)
 
 
 def build_box(cfg: Config, x: np.ndarray, r: np.ndarray, top: float | None = None) -> np.ndarray:
@@ -193,7 +197,7 @@ class Simulation:
             x, r, top = make_sample(cfg, self.rng)
             box = build_box(cfg, x, r, top)
         self.derived = d = Derived.from_config(cfg, r, float(box[P.ZTOP] - box[P.ZBOT]))
-        check_geometry(cfg, float(r.max()), d.skin)
+        check_geometry(cfg, float(r.max()), d.skin, d.margin)
         par = P.empty_par()
         mat, walls = cfg.material, cfg.walls
         par[P.KN] = mat.normal_stiffness
@@ -206,6 +210,7 @@ class Simulation:
         par[P.MUW] = walls.friction
         par[P.DT] = d.dt
         par[P.SKIN] = d.skin
+        par[P.MARGIN] = d.margin
         par[P.MAX_SPEED] = cfg.run.max_speed or 0.1 * d.r_min / d.dt
         par[P.MAX_OVERLAP] = cfg.run.max_overlap
         if start is None:

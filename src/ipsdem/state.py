@@ -16,12 +16,21 @@ import numba
 import numpy as np
 
 from ipsdem import engine
-from ipsdem.neighbors import build_pairs, canonical_keys, carry_history, spatial_order
+from ipsdem.neighbors import (
+    build_pairs,
+    canonical_keys,
+    carry_history,
+    inner_pairs,
+    outer_list_holds,
+    spatial_order,
+    trigger_distance,
+)
 from ipsdem.params import (
     LATERAL,
     LATERAL_PERIODIC,
     LX,
     LY,
+    MARGIN,
     MAX_OVERLAP,
     MAX_SPEED,
     NWALL,
@@ -70,7 +79,13 @@ class State:
     disp: np.ndarray = None
     inv_m: np.ndarray = None
     inv_i: np.ndarray = None
-    # neighbour list and pair history
+    # the outer list (pairs within the skin), each listed pair's index in it, and each
+    # particle's displacement since it was built (see ipsdem.neighbors)
+    opi: np.ndarray = None
+    opj: np.ndarray = None
+    osel: np.ndarray = None
+    odisp: np.ndarray = None
+    # the neighbour list the step is given (the inner list) and its pairs' history
     pi: np.ndarray = None
     pj: np.ndarray = None
     row_ptr: np.ndarray = None
@@ -96,7 +111,8 @@ class State:
     ids: np.ndarray = None  # identity of the particle stored at each position
     time: float = 0.0
     step: int = 0
-    rebuilds: int = 0
+    rebuilds: int = 0  # builds of the outer list
+    picks: int = 0  # inner lists picked from an outer one that still holds
     info: np.ndarray = field(default_factory=engine.new_info)
 
     @classmethod
@@ -175,8 +191,13 @@ class State:
         for name in PER_PARTICLE:
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
 
+    def margin(self) -> float:
+        """The inner list's margin, or the skin where there is no inner list."""
+        return float(trigger_distance(self.par[SKIN], self.par[MARGIN]))
+
     def rebuild(self, carry: bool = True) -> None:
-        """New neighbour list; contact history carried over by pair key.
+        """New outer list and the inner list picked from it; contact history carried over
+        by pair key.
 
         Systems of at least ``SORT_MIN_PARTICLES`` are first re-sorted in cell
         order (the history follows the particles' identities).
@@ -187,14 +208,43 @@ class State:
             old = (keys[order], self.hs[order] * sign[order, None], self.hd[order])
         if self.n >= SORT_MIN_PARTICLES:
             self._reorder()
-        pi, pj, row_ptr, col_ptr, col_pair = build_pairs(self.x, self.r, self.box,
-                                                              self.par[SKIN])
+        built = build_pairs(self.x, self.r, self.box, self.par[SKIN])
+        opi, opj = built[:2]
         if carry and self.pi is not None:
-            hs, hd = carry_history(*old, pi, pj, self.ids, self.n)
+            hs, hd = carry_history(*old, opi, opj, self.ids, self.n)
         else:
-            hs = np.zeros((len(pi), 3), order="F")
-            hd = np.zeros(len(pi))
-        self.pi, self.pj = pi, pj
+            hs = np.zeros((len(opi), 3), order="F")
+            hd = np.zeros(len(opi))
+        self.opi, self.opj = opi, opj
+        self.odisp = np.zeros((self.n, 3))
+        self.osel = np.arange(len(opi), dtype=np.int64)
+        self.pi, self.pj, self.hs, self.hd = opi, opj, hs, hd
+        self.rebuilds += 1
+        self._pick(built)
+
+    def _pick(self, built=None) -> None:
+        """The inner list from the outer one at the current positions, its history carried
+        over from the last inner list by the pairs' place in the outer one (with no inner
+        list, the outer one as ``built`` by :func:`ipsdem.neighbors.build_pairs`)."""
+        margin = self.margin()
+        if margin < self.par[SKIN]:
+            keep = np.zeros(len(self.opi), dtype=np.bool_)
+            keep[self.osel] = (self.hd != 0.0) | np.any(self.hs != 0.0, axis=1)
+            sel, pi, pj, row_ptr, col_ptr, col_pair = inner_pairs(
+                self.x, self.r, self.box, self.opi, self.opj, margin, keep)
+            # every pair with history is picked again; a pair new to the list has none
+            at = np.minimum(np.searchsorted(self.osel, sel), max(len(self.osel) - 1, 0))
+            had = (self.osel[at] == sel if len(self.osel)
+                   else np.zeros(len(sel), dtype=np.bool_))
+            hs = np.zeros((len(sel), 3), order="F")
+            hd = np.zeros(len(sel))
+            hs[had] = self.hs[at[had]]
+            hd[had] = self.hd[at[had]]
+        else:  # one list: the step is given the outer one
+            sel = np.arange(len(self.opi), dtype=np.int64)
+            pi, pj, row_ptr, col_ptr, col_pair = built
+            hs, hd = self.hs, self.hd
+        self.osel, self.pi, self.pj = sel, pi, pj
         self.row_ptr, self.col_ptr, self.col_pair = row_ptr, col_ptr, col_pair
         self.hs, self.hd = hs, hd
         npair = len(pi)
@@ -203,8 +253,21 @@ class State:
         self.parea = np.zeros(npair)
         self.pti = self.ptj = None  # scratch: sized by _pair_components
         self.disp = np.zeros((self.n, 3))
-        self.rebuilds += 1
         self.info[engine.INFO_REBUILD] = 0.0
+
+    def refresh(self) -> None:
+        """What the step asks for when a particle has moved more than half the margin since
+        the inner list was picked: a new inner list from the outer one while that holds
+        (:func:`ipsdem.neighbors.outer_list_holds`), else a new outer list."""
+        margin = self.margin()
+        if margin < self.par[SKIN] and self.opi is not None:
+            odisp = self.odisp + self.disp
+            if outer_list_holds(odisp, self.par[SKIN], margin):
+                self.odisp = odisp
+                self.picks += 1
+                self._pick()
+                return
+        self.rebuild()
 
     def evaluate(self) -> None:
         """Forces, torques and wall stresses of the current state.
@@ -217,9 +280,10 @@ class State:
         self._kernel(0, True)
 
     def rebuild_if_due(self) -> None:
-        """Rebuild the list if the last step moved a particle more than half the skin."""
+        """New lists (:meth:`refresh`) if the last step moved a particle more than half the
+        margin since the inner list was picked."""
         if self.info[engine.INFO_REBUILD]:
-            self.rebuild()
+            self.refresh()
 
     def _pair_components(self) -> tuple[np.ndarray, ...]:
         """The (P, k) pair arrays as (k, P) views, each component contiguous.

@@ -24,7 +24,7 @@ from ipsdem import __version__
 from ipsdem.io.results import ResultsError
 from ipsdem.state import State
 
-_SCALARS = ("time", "step", "rebuilds")
+_SCALARS = ("time", "step", "rebuilds", "picks")
 
 
 def checkpoint_path(results_path: str | Path) -> Path:
@@ -77,7 +77,8 @@ def write_checkpoint(path: str | Path, state: State, progress: dict, config: str
 
 # what a new run rebuilds from the positions and the pairs' history when it starts
 # from a saved state (State.continued): a sample need not hold them
-_REBUILT = frozenset({"row_ptr", "col_ptr", "col_pair", "pF", "pfn", "parea", "disp"})
+_REBUILT = frozenset({"row_ptr", "col_ptr", "col_pair", "pF", "pfn", "parea", "disp",
+                      "opi", "opj", "osel", "odisp"})
 
 
 def _check_layout(path: Path, arrays: dict, resume: bool = True) -> None:
@@ -118,7 +119,8 @@ def read_checkpoint(path: str | Path, resume: bool = True) -> Checkpoint:
             arrays = {name: ds[()] for name, ds in h5["state"].items()
                       if resume or name in known}
             _check_layout(path, arrays, resume)
-            scalars = {name: h5.attrs[name].item() for name in _SCALARS}
+            # a sample of an older version may lack a counter this one keeps
+            scalars = {name: h5.attrs[name].item() for name in _SCALARS if name in h5.attrs}
             state = State(**arrays, **scalars)
             return Checkpoint(
                 state=state,
