@@ -3,9 +3,9 @@
 The step is given only the pairs closer than ``r_i + r_j + margin`` (and those with
 history); the outer list holds the pairs within the skin.  Checked here: the pick against
 brute force, that no touching pair is ever left out while the spheres move, that a run
-with the inner list ends bit for bit where the same run with one list does (a pair left
-out is apart, with zero force and history), and that the outer list is rebuilt once a
-sphere may have left its reach.
+with the inner list ends bit for bit where the same run with one list does while the
+spheres are not re-sorted (a pair left out is apart, with zero force and history; rows are
+sorted), and that the outer list is rebuilt once a sphere may have left its reach.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from ipsdem.neighbors import (
     outer_list_holds,
     trigger_distance,
 )
-from ipsdem.state import State
+from ipsdem.state import SORT_MIN_PARTICLES, State
 
 
 @pytest.fixture
@@ -127,10 +127,29 @@ def test_no_touching_pair_is_left_out():
     assert len(st.pi) < len(st.opi)
 
 
+def test_no_touching_pair_is_left_out_of_a_re_sorted_system():
+    """The same with enough spheres to be re-sorted at each new outer list."""
+    x, r, v, w = random_gas(11, n=1200, lx=30.0, ly=30.0, h=20.0, speed=40.0, spin=5.0)
+    par = make_par(mu=0.5, muw=0.3, gravity=9.81, damping=0.0, dt_factor=50.0, r_ref=0.8,
+                   skin=0.4)
+    par[P.MARGIN] = 0.04
+    st = State.create(x, r, RHO, par, make_box(lx=30.0, ly=30.0, zbot=0.0, ztop=20.0),
+                      v=v, w=w)
+    assert st.n >= SORT_MIN_PARTICLES
+    for _ in range(40):
+        st.advance(25)
+        listed = {tuple(sorted((st.ids[a], st.ids[b]))) for a, b in zip(st.pi, st.pj)}
+        assert _touching(st) <= listed
+    assert st.picks > 3 and st.rebuilds > 1
+    assert not np.array_equal(st.ids, np.arange(st.n))  # it was re-sorted
+
+
 @pytest.mark.usefixtures("one_thread")
 def test_inner_list_gives_the_same_run_bit_for_bit():
     """The same run with the inner list (two margins) and with one list ends in the same
-    positions, velocities, spins, forces and contact history, exactly."""
+    positions, velocities, spins, forces and contact history, exactly (80 spheres: never
+    re-sorted)."""
+    assert _gas(0.0).n < SORT_MIN_PARTICLES
     runs = []
     for margin in (0.0, 0.04, 0.12):
         st = _gas(margin)
