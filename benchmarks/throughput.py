@@ -9,10 +9,12 @@ particle-steps per second (``steps * N / time``) of
 * ipsdem with diffusion-controlled pressure solution on, on 1 numba thread
   and on 2 threads (the compiled loop each used is printed: the parallel one
   from ``engine.PARALLEL_MIN_PARTICLES`` spheres on, forced at any size on 2
-  threads);
+  threads), with its inner list (``--one-list`` adds rows without it);
 * LAMMPS: ``pair_style gran/hooke/history`` on 1 core, its ``/omp`` variant
   on 2 OpenMP threads, on 2 MPI ranks, and ``pair_style granular`` (hooke +
-  tangential linear_history) on 1 core.
+  tangential linear_history) on 1 core; and ``gran/hooke/history`` on 1 core
+  and 2 ranks with a skin as small as ipsdem's inner margin (fewer pairs,
+  more rebuilds: LAMMPS's answer to the same trade).
 
 Same contact law, time step, skin, walls and initial state (at rest) for
 both; see ``lammps_runner.py`` for the LAMMPS input.  Each timing excludes
@@ -22,7 +24,9 @@ its setup, and a warm-up ``run`` precedes the timed one.  The measurements are
 interleaved: each of the ``--repeat`` rounds runs every configuration once
 (ipsdem from a fresh state each time, LAMMPS in a fresh process), so a drift
 of the machine's speed hits all of them alike; the table gives the median and
-the range over the rounds.
+the range over the rounds.  Before and after, ``core_probe.py`` says whether the two
+threads had a physical core each (ipsdem's port-bound pair pass gains little from the
+two hardware threads of one core).
 """
 
 from __future__ import annotations
@@ -51,6 +55,7 @@ from common import (  # noqa: E402
     state_contacts,
     time_step,
 )
+from core_probe import core_sharing, describe  # noqa: E402
 
 
 def ipsdem_round(p, threads: int, steps: int, warm: int, ps: bool | str = True,
@@ -112,6 +117,7 @@ def main(argv=None) -> int:
 
     info = machine_info()
     load0 = load_average()
+    probe0 = core_sharing()
     p = reference_packing(args.packing)
     if args.size:
         p = packing_of_size(p, args.size)
@@ -129,6 +135,7 @@ def main(argv=None) -> int:
 
     print(f"machine: {describe_machine(info)}")
     print(f"load average at start: {load0} (1, 5, 15 min)")
+    print(f"cores at start: {describe(probe0)}")
     print(f"packing: {p.name}: {p.n} spheres, box {p.lx:.6g} x {p.ly:.6g}, planes "
           f"{p.zbot:.6g} .. {p.ztop:.6g}, solid fraction {p.solid_fraction():.4f}")
     print(f"time step {time_step(p.r):.6g} s, skin {0.2 * p.r.min():.4g} m; {args.steps} timed "
@@ -258,12 +265,15 @@ def main(argv=None) -> int:
         print(f"LAMMPS: {lmp_why}")
     print(f"load average at end: {load1} (a load above ~0.3 before the start means other "
           "work shared the CPUs: rerun on a quiet machine)")
+    probe1 = core_sharing()
+    print(f"cores at end: {describe(probe1)}")
 
     if args.json:
         Path(args.json).write_text(json.dumps({
             "machine": info, "load_start": load0, "load_end": load1,
             "packing": p.name, "n": p.n, "steps": args.steps, "repeat": args.repeat,
             "warmup": args.warmup, "lammps": lmp.version if lmp else None,
+            "cores_start": probe0, "cores_end": probe1,
             "rates": results, "median": med, "ratios": ratios, "extra": extra,
             "failed": failed}, indent=1, default=str) + "\n")
     return 0

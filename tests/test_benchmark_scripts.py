@@ -31,11 +31,18 @@ def test_step_split_times_the_pair_pass_and_the_rest():
 def test_throughput_without_lammps_reports_both_thread_counts(tmp_path):
     out = tmp_path / "tp.json"
     _run("throughput.py", "--no-lammps", "--steps", "20", "--repeat", "1", "--warmup", "2",
-         "--json", str(out))
-    rates = json.loads(out.read_text())["rates"]
+         "--one-list", "--json", str(out))
+    result = json.loads(out.read_text())
+    rates = result["rates"]
     for threads in ("1 thread", "2 threads"):
-        timed = rates[f"pressure solution on, {threads}"]
-        assert len(timed) == 1 and all(math.isfinite(v) and v > 0 for v in timed)
+        for rows in ("", "one list, "):
+            timed = rates[f"pressure solution on, {rows}{threads}"]
+            assert len(timed) == 1 and all(math.isfinite(v) and v > 0 for v in timed)
+    # the probe of whether the 2 threads had a core each: both loops timed, or none where
+    # 2 threads cannot run
+    for probe in (result["cores_start"], result["cores_end"]):
+        assert set(probe) in (set(), {"port_bound", "latency_bound"})
+        assert all(math.isfinite(v) and 0.0 < v < 4.0 for v in probe.values())
 
 
 @pytest.mark.slow
