@@ -210,6 +210,8 @@ class State:
             self._reorder()
         built = build_pairs(self.x, self.r, self.box, self.par[SKIN])
         opi, opj = built[:2]
+        if self.margin() < self.par[SKIN]:
+            built = None  # the outer list's index is not needed: freed before the peak
         if carry and self.pi is not None:
             hs, hd = carry_history(*old, opi, opj, self.ids, self.n)
         else:
