@@ -1,3 +1,4 @@
+import numba
 import numpy as np
 import pytest
 
@@ -46,3 +47,12 @@ def make_lattice_config():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def one_thread():
+    """The test runs on one numba thread; the count is restored after it."""
+    old = numba.get_num_threads()
+    numba.set_num_threads(1)
+    yield
+    numba.set_num_threads(old)

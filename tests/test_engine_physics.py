@@ -61,14 +61,6 @@ def make_box(*, lx=20.0, ly=20.0, zbot=-1e3, ztop=1e3, lateral=P.LATERAL_PERIODI
     return box
 
 
-@pytest.fixture
-def one_thread():
-    old = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(old)
-
-
 def random_gas(seed, n=80, lx=12.0, ly=12.0, h=12.0, rmin=0.8, rmax=1.2, speed=20.0,
                spin=0.0, cylinder=False):
     """Non-overlapping spheres in ``[0,lx) x [0,ly) x [r, h-r]`` (periodic in x, y).

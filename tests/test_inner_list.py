@@ -10,7 +10,6 @@ sorted), and that the outer list is rebuilt once a sphere may have left its reac
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -27,14 +26,6 @@ from ipsdem.neighbors import (
     trigger_distance,
 )
 from ipsdem.state import SORT_MIN_PARTICLES, State
-
-
-@pytest.fixture
-def one_thread():
-    old = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(old)
 
 
 @hst.composite
