@@ -153,21 +153,22 @@ def main(argv=None) -> int:
     print(f"ipsdem warm-up (compile or cache load of both loops): "
           f"{time.perf_counter() - t0:.1f} s; numba threading layer: {numba.threading_layer()}")
 
-    rows = [("ipsdem", "pressure solution on, 1 thread", 1, ("ips", 1, True)),
-            ("ipsdem", "pressure solution on, 2 threads", 2, ("ips", 2, True))]
+    # ipsdem's rows: ("ips", threads, pressure solution, inner list)
+    rows = [("ipsdem", "pressure solution on, 1 thread", 1, ("ips", 1, True, True)),
+            ("ipsdem", "pressure solution on, 2 threads", 2, ("ips", 2, True, True))]
     if args.implicit:
         rows += [("ipsdem", "pressure solution on, implicit update, 1 thread", 1,
-                  ("ips", 1, "implicit")),
+                  ("ips", 1, "implicit", True)),
                  ("ipsdem", "pressure solution on, implicit update, 2 threads", 2,
-                  ("ips", 2, "implicit"))]
+                  ("ips", 2, "implicit", True))]
     if args.ps_off:
-        rows += [("ipsdem", "pressure solution off, 1 thread", 1, ("ips", 1, False)),
-                 ("ipsdem", "pressure solution off, 2 threads", 2, ("ips", 2, False))]
-    if args.one_list:
-        rows += [("ipsdem", "pressure solution on, one list, 1 thread", 1,
-                  ("ips", 1, True, False)),
-                 ("ipsdem", "pressure solution on, one list, 2 threads", 2,
-                  ("ips", 2, True, False))]
+        rows += [("ipsdem", "pressure solution off, 1 thread", 1, ("ips", 1, False, True)),
+                 ("ipsdem", "pressure solution off, 2 threads", 2, ("ips", 2, False, True))]
+    one_list = [("ipsdem", "pressure solution on, one list, 1 thread", 1,
+                 ("ips", 1, True, False)),
+                ("ipsdem", "pressure solution on, one list, 2 threads", 2,
+                 ("ips", 2, True, False))] if args.one_list else []
+    rows += one_list
     if lmp:
         from lammps_runner import CONFIGS, run_config, write_data
 
@@ -185,7 +186,7 @@ def main(argv=None) -> int:
                     continue
                 if spec[0] == "ips":
                     out = ipsdem_round(p, spec[1], args.steps, args.warmup, ps=spec[2],
-                                       inner_list=spec[3] if len(spec) > 3 else True)
+                                       inner_list=spec[3])
                     results[label].append(out["rate"])
                     extra[label] = {"rebuilds": out["rebuilds"], "ke": out["kinetic_energy"],
                                     "contacts": out["contacts"], "loop": out["kernel"]}
@@ -255,12 +256,11 @@ def main(argv=None) -> int:
             ratios[f"per_round_{key}"] = per
             print(f"  round by round, {label} / fastest LAMMPS of the round: "
                   + ", ".join(f"{x:.2f}" for x in per))
-    if args.one_list:
-        for th in (1, 2):
-            a_ = med[f"pressure solution on, {th} thread{'s' if th > 1 else ''}"]
-            b_ = med[f"pressure solution on, one list, {th} thread{'s' if th > 1 else ''}"]
-            ratios[f"inner_over_one_list_{th}"] = a_ / b_
-            print(f"ipsdem inner list / one list, {th} thread(s): {a_ / b_:.2f}")
+    for inner, one in zip(rows[:2], one_list):
+        th = inner[2]
+        ratios[f"inner_over_one_list_{th}"] = med[inner[1]] / med[one[1]]
+        print(f"ipsdem inner list / one list, {th} thread(s): "
+              f"{med[inner[1]] / med[one[1]]:.2f}")
     if not lmp:
         print(f"LAMMPS: {lmp_why}")
     print(f"load average at end: {load1} (a load above ~0.3 before the start means other "

@@ -160,14 +160,22 @@ def _scan(x, r, box, skin, cell, start, order, nc, periodic, row_ptr, out_j, fil
 
 
 @njit(cache=True)
-def _bucket(key, nbucket):
-    """Counting sort of the indices by ``key`` (in ``[0, nbucket)``): the start of each
-    bucket and the indices bucket by bucket, ascending within each."""
+def _starts(key, nbucket):
+    """Where each bucket of ``key`` (in ``[0, nbucket)``) starts once the indices are sorted
+    by it (``nbucket + 1`` offsets, the last the count)."""
     start = np.zeros(nbucket + 1, dtype=np.int64)
     for i in range(key.shape[0]):
         start[key[i] + 1] += 1
     for q in range(nbucket):
         start[q + 1] += start[q]
+    return start
+
+
+@njit(cache=True)
+def _bucket(key, nbucket):
+    """Counting sort of the indices by ``key`` (in ``[0, nbucket)``): the start of each
+    bucket and the indices bucket by bucket, ascending within each."""
+    start = _starts(key, nbucket)
     members = np.empty(key.shape[0], dtype=np.int64)
     slot = start[:-1].copy()
     for i in range(key.shape[0]):
@@ -245,11 +253,7 @@ def inner_pairs(x, r, box, opi, opj, margin, keep):
     sel = np.flatnonzero(near)
     pi = opi[sel]
     pj = opj[sel]
-    row_ptr = np.zeros(n + 1, dtype=np.int64)
-    for k in range(pi.shape[0]):
-        row_ptr[pi[k] + 1] += 1
-    for i in range(n):
-        row_ptr[i + 1] += row_ptr[i]
+    row_ptr = _starts(pi, n)  # the owners are in order: their buckets are the rows
     col_ptr, col_pair = _bucket(pj, n)
     return sel, pi, pj, row_ptr, col_ptr, col_pair
 
