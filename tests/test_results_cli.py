@@ -105,3 +105,98 @@ def test_demo_runs_a_pressure_solution_compaction(tmp_path):
     assert np.all(np.isfinite(rows)) and np.all(rows[:, 1:] > 0)
     assert np.all(np.diff(rows[:, 0]) < 0)  # porosity falls down the table
     assert rows[-1, 2] < rows[0, 2]  # and rate* with it
+
+
+# ---------------------------------------------------------------- batched sample writes
+def _sample(k):
+    rec = {name: float(k) + 0.25 for name in TIMESERIES}
+    rec["step"], rec["phase"] = 100 * k, k % 2
+    return rec
+
+
+def _timeseries(path):
+    import h5py
+
+    with h5py.File(path, "r", locking=False) as h5:
+        return {name: ds[()] for name, ds in h5["timeseries"].items()}
+
+
+def test_batched_samples_equal_samples_written_one_by_one(tmp_path, monkeypatch):
+    from ipsdem.io import results
+
+    paths = {}
+    for label, seconds in (("batched", 1e9), ("one by one", 0.0)):
+        monkeypatch.setattr(results, "WRITE_SECONDS", seconds)
+        paths[label] = tmp_path / f"{label}.h5"
+        w = results.ResultsWriter(paths[label], "", ["a", "b"])
+        for k in range(7):
+            w.append(_sample(k))
+        if label == "batched":  # still in memory, the file on disk without them
+            assert len(_timeseries(paths[label])["time"]) == 0
+            assert len(w.pending) == 7
+        else:
+            assert len(_timeseries(paths[label])["time"]) == 7 and not w.pending
+        w.close()
+    a, b = _timeseries(paths["batched"]), _timeseries(paths["one by one"])
+    assert set(a) == set(b) == set(TIMESERIES)
+    for name in TIMESERIES:
+        assert a[name].dtype == b[name].dtype and np.array_equal(a[name], b[name]), name
+    assert np.array_equal(a["step"], 100 * np.arange(7)) and a["step"].dtype == np.int64
+
+
+def test_waiting_samples_reach_checkpoints_snapshots_and_a_failed_run(tmp_path, monkeypatch):
+    from ipsdem.io import results
+
+    monkeypatch.setattr(results, "WRITE_SECONDS", 1e9)
+    path = tmp_path / "r.h5"
+    w = results.ResultsWriter(path, "", ["a"])
+    w.append(_sample(0))
+    # what a checkpoint stores: every sample so far
+    assert np.array_equal(w.arrays("timeseries")["step"], [0]) and not w.pending
+    w.append(_sample(1))
+    parts = {"position": np.zeros((1, 3)), "radius": np.ones(1), "velocity": np.zeros((1, 3))}
+    contacts = {name: np.zeros(0) for name in SNAPSHOT_CONTACTS}
+    w.snapshot(parts, contacts, {"time": 1.25, "porosity": 0.4, "step": 100, "phase": 1})
+    # a snapshot never runs ahead of the samples in the file
+    assert np.array_equal(_timeseries(path)["step"], [0, 100])
+    w.append(_sample(2))
+    with pytest.raises(RuntimeError), w:
+        raise RuntimeError("a crash in the run")
+    res = ipsdem.read_results(path)
+    assert res.status == "failed" and np.array_equal(res["step"], [0, 100, 200])
+
+
+def test_samples_older_than_the_interval_are_written(tmp_path, monkeypatch):
+    from ipsdem.io import results
+
+    clock = [0.0]
+    monkeypatch.setattr(results.time, "monotonic", lambda: clock[0])
+    w = results.ResultsWriter(tmp_path / "r.h5", "", ["a"])
+    for k in range(3):
+        w.append(_sample(k))
+        clock[0] += 0.4 * results.WRITE_SECONDS
+    assert len(w.pending) == 3  # 0.8 of the interval had passed at the third
+    w.append(_sample(3))  # 1.2 of it now: all four written
+    assert not w.pending and np.array_equal(_timeseries(w.path)["step"], [0, 100, 200, 300])
+    w.close()
+
+
+def test_commands_load_their_modules_on_first_use():
+    import subprocess
+    import sys
+
+    # a fresh interpreter: what `ipsdem run` pays at its start (numba itself loads scipy's
+    # top package, which is quick)
+    code = ("import sys, ipsdem.cli; print(sorted(set(sys.modules) & "
+            "{'scipy.stats', 'scipy.integrate', 'scipy.special', 'matplotlib'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
+    runner = CliRunner()
+    listing = runner.invoke(main, ["--help"])
+    assert listing.exit_code == 0
+    for name in ("paper", "plot", "report", "sweep", "run", "resume"):
+        assert f"  {name} " in listing.output, name
+        result = runner.invoke(main, [name, "--help"])
+        assert result.exit_code == 0 and "Usage:" in result.output, (name, result.output)
+    assert runner.invoke(main, ["nosuch"]).exit_code != 0

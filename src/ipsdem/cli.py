@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import sys
 from importlib import resources
 from pathlib import Path
@@ -14,6 +15,27 @@ from ipsdem.io.results import ResultsError
 from ipsdem.state import BlowUpError
 
 EXAMPLES = ("compaction", "lattice", "cylinder")
+#: commands whose modules are imported only when the command is called: ``plot``
+#: (matplotlib) and the others would add about a second to every start, ``ipsdem run`` too
+LAZY_COMMANDS = {
+    "paper": "ipsdem.experiments.paper:paper_command",
+    "plot": "ipsdem.plotting.run_plot:plot_command",
+    "report": "ipsdem.report:report_command",
+    "sweep": "ipsdem.sweep:sweep_command",
+}
+
+
+class _LazyGroup(click.Group):
+    """A command group that imports the modules of ``LAZY_COMMANDS`` on first use."""
+
+    def list_commands(self, ctx):
+        return sorted({*super().list_commands(ctx), *LAZY_COMMANDS})
+
+    def get_command(self, ctx, name):
+        if name in LAZY_COMMANDS and name not in self.commands:
+            module, attr = LAZY_COMMANDS[name].split(":")
+            self.add_command(getattr(importlib.import_module(module), attr), name)
+        return super().get_command(ctx, name)
 
 
 def example_text(name: str) -> str:
@@ -51,7 +73,7 @@ def _run(cfg, output: Path, quiet: bool, overwrite: bool = True) -> None:
     _guarded(lambda: Simulation(cfg).run(results=output, progress=not quiet), output)
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="ipsdem")
 def main() -> None:
     """Compaction of granular aggregates by intergranular pressure solution (DEM).
@@ -182,14 +204,6 @@ def check(config: Path) -> None:
         raise click.ClickException(f"{config}: {err}") from None
     click.echo(cfg.to_toml(), nl=False)
 
-
-from ipsdem.experiments.paper import paper_command  # noqa: E402
-from ipsdem.plotting.run_plot import plot_command  # noqa: E402
-from ipsdem.report import report_command  # noqa: E402
-from ipsdem.sweep import sweep_command  # noqa: E402
-
-for _command in (sweep_command, paper_command, plot_command, report_command):
-    main.add_command(_command)
 
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -48,10 +48,11 @@ from typing import Annotated, Literal, Union
 
 import numpy as np
 from pydantic import Field, TypeAdapter, ValidationInfo, field_validator, model_validator
-from scipy import integrate, stats
-from scipy.special import ndtr
 
 from ipsdem.validation import NonNegFloat, PositiveFloat, _Model
+
+# scipy is imported in the functions that use it: importing it takes most of a second, which
+# every ``ipsdem`` command (which all load this module through the config) would pay
 
 # a lognormal truncation window must keep at least this probability of the untruncated law
 MIN_WINDOW_PROBABILITY = 1e-12
@@ -132,6 +133,7 @@ class LognormalDistribution(_Model):
 
     @model_validator(mode="after")
     def _window_holds_probability(self):
+        from scipy.special import ndtr
         lo = 0.0 if self.min is None else self.min
         hi = math.inf if self.max is None else self.max
         if self.sigma == 0.0:
@@ -252,6 +254,7 @@ def _lognormal_quad(d: LognormalDistribution, funcs, tilt: float):
     ``exp(tilt z)``.  Returns ``(z0, c, [E[g]...])`` with ``c = median
     exp(sigma z0)``, the radius at ``z0``.
     """
+    from scipy import integrate
     a, b = _lognormal_window(d)
     z0 = min(max(0.0, a), b)
     reach = 40.0 / max(1.0, abs(z0))  # beyond this the density is below e^-40 of its peak
@@ -277,6 +280,7 @@ def _degenerate(d: GaussianDistribution) -> bool:
 
 
 def _truncnorm(d: GaussianDistribution):
+    from scipy import stats
     return stats.truncnorm(-d.clip, d.clip, loc=d.mean, scale=d.std)
 
 
@@ -306,6 +310,7 @@ def sample_radii(dist, n: int, rng: np.random.Generator) -> np.ndarray:
     than by one rounding error).  For ``bimodal`` the number of large grains
     is exactly ``round(n * number_fraction)``, in a random order.
     """
+    from scipy import stats
     d = as_distribution(dist)
     n = int(n)
     if n < 0:
@@ -393,6 +398,7 @@ def _powerlaw_variance_quad(d: PowerLawDistribution) -> float:
     For very narrow ranges, where ``E[r^2] - E[r]^2`` loses most digits:
     ``r - min`` comes from ``expm1`` without cancellation.
     """
+    from scipy import integrate
     q = -math.expm1(-d.dimension * math.log(d.max / d.min))
 
     def excess(u):

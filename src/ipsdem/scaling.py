@@ -200,15 +200,16 @@ class Scaling:
         a = self.cfg.adaptive
         st = self.state
         loaded = st.pfn > 0.0
-        if not np.any(loaded):
-            return self.z if self.z is not None else (a.z_min or 0.0)
         fn = st.pfn[loaded]
+        if fn.size == 0:
+            return self.z if self.z is not None else (a.z_min or 0.0)
         area = st.parea[loaded]
         strong = fn >= fn.mean()
         fn, area = fn[strong], area[strong]
         if self.law == "diffusion":
-            q = self.c * fn / area**2
-            z_growth = a.max_growth * float(np.min(area**2)) / (self.c * self.kn * self.dt)
+            a2 = area * area  # (called every chunk: each pass over the contacts counts)
+            q = self.c * fn / a2
+            z_growth = a.max_growth * float(np.min(a2)) / (self.c * self.kn * self.dt)
         else:
             q = self.c * fn / area
             z_growth = a.max_growth * float(np.min(area)) / (self.c * self.kn * self.dt)

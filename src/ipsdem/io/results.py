@@ -11,15 +11,20 @@ Layout::
         overlap, dissolved_overlap, contact_area
     /cycles/<name>          one row per load cycle: phase, cycle, porosity, time
 
-The file is flushed after every sample, so a crash loses at most the
-samples not yet taken; a resumed run rebuilds it from its checkpoint.  Files
-are opened without HDF5's file lock, so that a running run's results can be
-read (as of its last flush) while it writes them.
+Samples are written in batches, at least every ``WRITE_SECONDS`` of wall
+time, and the file is flushed after each batch and each snapshot, so the
+file on disk is always whole and a crash loses at most the last few seconds'
+samples; a resumed run rebuilds it from its checkpoint anyway.  (A write of
+one sample costs some 0.35 ms a column in h5py's calls, about 1 % of a set-B
+run when every sample was written at once.)  Files are opened without HDF5's
+file lock, so that a running run's results can be read (as of its last
+flush) while it writes them.
 """
 
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -45,6 +50,8 @@ TIMESERIES = (
 # (and time_real, axial_strain_rate_real when [pressure_solution.real] is given)
 
 CYCLES = ("phase", "cycle", "porosity", "time")
+#: longest wall time a sample waits in memory before it is written (seconds)
+WRITE_SECONDS = 5.0
 SNAPSHOT_PARTICLES = ("position", "radius", "velocity")
 SNAPSHOT_CONTACTS = ("i", "j", "normal_force", "tangential_force", "overlap",
                      "dissolved_overlap", "contact_area")
@@ -77,6 +84,8 @@ class ResultsWriter:
                 g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(1024,))
         self.h5.create_group("snapshots")
         self.nsnap = 0
+        self.pending: list[list] = []  # samples not yet written, one list of columns each
+        self.written_at = time.monotonic()
 
     @classmethod
     def rebuild(cls, path: str | Path, config_toml: str, phase_names: list[str],
@@ -114,9 +123,12 @@ class ResultsWriter:
         return writer
 
     def arrays(self, group: str) -> dict[str, np.ndarray]:
+        """Every value of ``group`` so far, the samples still in memory included."""
+        self.write_pending()
         return {name: ds[()] for name, ds in self.h5[group].items()}
 
     def cycle(self, record: dict) -> None:
+        self.write_pending()
         g = self.h5["cycles"]
         for name in CYCLES:
             ds = g[name]
@@ -126,18 +138,31 @@ class ResultsWriter:
         self.h5.flush()
 
     def append(self, record: dict) -> None:
+        """One sample (a value for each column); written with the others waiting once
+        ``WRITE_SECONDS`` have passed since the last write."""
+        self.pending.append([record[name] for name in self.columns])
+        if time.monotonic() - self.written_at >= WRITE_SECONDS:
+            self.write_pending()
+
+    def write_pending(self) -> None:
+        """Write the samples waiting in memory, each column in one call, and flush."""
+        self.written_at = time.monotonic()
+        if not self.pending:
+            return
         ts = self.h5["timeseries"]
         try:
-            for name in self.columns:
+            for c, name in enumerate(self.columns):
                 ds = ts[name]
                 n = ds.shape[0]
-                ds.resize((n + 1,))
-                ds[n] = record[name]
+                ds.resize((n + len(self.pending),))
+                ds[n:] = np.array([row[c] for row in self.pending], dtype=ds.dtype)
             self.h5.flush()
         except OSError as err:
             raise ResultsError(f"cannot write results to {self.path}: {err}") from None
+        self.pending = []
 
     def snapshot(self, particles: dict, contacts: dict, attrs: dict) -> None:
+        self.write_pending()
         g = self.h5["snapshots"].create_group(str(self.nsnap))
         for name in SNAPSHOT_PARTICLES:
             g.create_dataset(name, data=particles[name], compression="gzip", compression_opts=4)
@@ -150,8 +175,11 @@ class ResultsWriter:
 
     def close(self, status: str = "complete") -> None:
         if self.h5.id.valid:
-            self.h5.attrs["status"] = status
-            self.h5.close()
+            try:
+                self.write_pending()
+            finally:  # a file that cannot take the last samples is still closed, marked
+                self.h5.attrs["status"] = status
+                self.h5.close()
 
     def __enter__(self):
         return self
