@@ -56,3 +56,42 @@ def test_scaling_on_two_small_sizes(tmp_path):
     for size in ("1000", "4500"):
         per_ps = result["timing"][size]["1"]["per_ps"]
         assert math.isfinite(per_ps) and per_ps > 0
+
+
+def test_creep_timing_runs_a_short_creep_and_times_from_a_porosity(tmp_path):
+    from click.testing import CliRunner
+    from conftest import lattice_config
+
+    import ipsdem
+    from ipsdem.cli import main
+
+    # a small periodic lattice as the sample, then set B's creep from it, stopped early
+    cfg = tmp_path / "lattice.toml"
+    cfg.write_text(lattice_config(nx=3, ny=3, nz=4, output="[output]\nsample_every = 100"))
+    made = CliRunner().invoke(main, ["run", str(cfg), "-o", str(tmp_path / "made.h5"), "-q"])
+    assert made.exit_code == 0, made.output
+    out = tmp_path / "t.json"
+    text = _run("creep_timing.py", "--sample", str(tmp_path / "made.h5"), "--creep-steps", "3000",
+                "--threads", "1", "--dir", str(tmp_path / "runs"), "--json", str(out))
+    result = json.loads(out.read_text())
+    creep = result["creep"]
+    assert result["set"] == "B" and creep["steps"] == 3000
+    assert creep["whole_seconds"] >= creep["run_seconds"] >= 0.0
+    assert creep["timed_share"] == 1.0 and "target_seconds" not in result
+    assert "no target applies" in text and "cores at start:" in text
+
+    # set A's part from 40 %: the share of the steps from the first sample at or below a level
+    sys.path.insert(0, str(BENCH))
+    try:
+        from creep_timing import timed_share
+    finally:
+        sys.path.remove(str(BENCH))
+    path = tmp_path / "runs" / "creep_B.h5"
+    res = ipsdem.read_results(path)
+    step, phi = res["step"], res["porosity"]
+    assert len(step) == 4 and step[-1] - step[0] == 3000  # creep_B samples every 1,000 steps
+    k = 2
+    share, first = timed_share(path, float(phi[:k + 1].min()))
+    assert first <= step[k] and share == (step[-1] - first) / 3000 and 0.0 < share < 1.0
+    assert timed_share(path, float(phi.min()) - 1e-6) == (0.0, None)
+    assert timed_share(path, None) == (1.0, None)
