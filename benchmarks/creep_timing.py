@@ -27,7 +27,13 @@ import time
 import tomllib
 from pathlib import Path
 
+import numpy as np
+import tomli_w
 from common import describe_machine, load_average, machine_info
+from core_probe import core_sharing, describe
+
+import ipsdem
+from ipsdem.io.checkpoint import checkpoint_path
 
 HERE = Path(__file__).resolve().parent
 CONFIGS = HERE / "time_to_solution"
@@ -55,10 +61,6 @@ def timed_share(results: Path, start_porosity: float | None) -> tuple[float, int
     """The share of the run's steps from its first sample at or below ``start_porosity``."""
     if start_porosity is None:
         return 1.0, None
-    import numpy as np
-
-    import ipsdem
-
     res = ipsdem.read_results(results)
     step, phi = np.asarray(res["step"]), np.asarray(res["porosity"])
     below = np.flatnonzero(phi <= start_porosity)
@@ -75,20 +77,12 @@ def creep_config(key: str, workdir: Path, steps: int | None) -> Path:
         dst = workdir / src.name
         shutil.copyfile(src, dst)
         return dst
-    import tomli_w
-
     cfg = tomllib.loads(src.read_text())
     for phase in cfg["phase"]:
         phase.setdefault("until", {})["steps"] = steps
     dst = workdir / f"creep_{key}_{steps}.toml"
     dst.write_text(tomli_w.dumps(cfg))
     return dst
-
-
-def probe() -> str:
-    from core_probe import core_sharing, describe
-
-    return describe(core_sharing())
 
 
 def main() -> int:
@@ -108,14 +102,12 @@ def main() -> int:
     if args.creep_steps is not None and args.creep_steps < 1:
         ap.error(f"--creep-steps must be at least 1, got {args.creep_steps}")
 
-    from ipsdem.io.checkpoint import checkpoint_path
-
     key, workdir = args.key, args.dir.resolve()
     workdir.mkdir(parents=True, exist_ok=True)
     sample = workdir / f"made_{key}.h5"
     print(f"machine: {describe_machine(machine_info())}")
     print(f"load average at start: {load_average()} (1, 5, 15 min)")
-    print(f"cores at start: {probe()}")
+    print(f"cores at start: {describe(core_sharing())}")
     result = {"set": key, "threads": args.threads}
     if args.sample is not None:
         for src, dst in ((args.sample, sample),
@@ -154,7 +146,7 @@ def main() -> int:
         print("a shortened run (--creep-steps): no target applies")
     print(f"load average at end: {load_average()} (a load above ~0.3 before the start means "
           "other work shared the CPUs)")
-    print(f"cores at end: {probe()}")
+    print(f"cores at end: {describe(core_sharing())}")
     if args.json is not None:
         args.json.write_text(json.dumps(result, indent=2))
     return 0
