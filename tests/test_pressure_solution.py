@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 from scipy.integrate import quad
 from scipy.optimize import brentq
 
@@ -16,6 +18,7 @@ from ipsdem.analysis import (
     lattice_strain,
 )
 from ipsdem.config import ConfigError, load_config, loads_config
+from ipsdem.contact import dissolution_step, dissolved_growth, pressure_solution_rate
 from ipsdem.contact.area import lens_radius_sq
 from ipsdem.kinetics import HALITE, z_from_material
 from ipsdem.simulation import Simulation
@@ -149,6 +152,38 @@ snapshot_every = 2000
         n += 1
     assert n >= 10
     assert np.linalg.norm(sim.state.x - np.array(x)) < 1e-9
+
+
+# ---------------------------------------------------------------- the growth in one division
+_positive = st.floats(min_value=-12.0, max_value=12.0).map(lambda e: 10.0 ** e)
+
+
+@settings(max_examples=300, deadline=None)
+@given(elastic=_positive, area=_positive, c=_positive, z=_positive, kn=_positive,
+       dt=_positive, law=st.sampled_from([P.PS_DIFFUSION, P.PS_INTERFACE]),
+       implicit=st.booleans())
+def test_growth_in_one_division_equals_rate_then_step(elastic, area, c, z, kn, dt, law,
+                                                      implicit):
+    """The loops' growth of the dissolved overlap (``e K / (A^p + K)`` implicit, ``e K / A^p``
+    explicit, ``K = C Z kn dt``) equals the rate law's ``V_ps`` (``Fn = kn e``) put through
+    the step's update, to rounding; the implicit growth never exceeds the elastic overlap."""
+    fn = kn * elastic
+    ref = dissolution_step(pressure_solution_rate(law, c, z, fn, area), dt, fn, kn, implicit)
+    got = dissolved_growth(elastic, area, law, c * z * kn * dt, implicit)
+    assume(math.isfinite(ref) and ref > 1e-290 and fn < 1e290)
+    assert got == pytest.approx(ref, rel=1e-13)
+    if implicit:
+        assert got <= elastic
+
+
+@pytest.mark.parametrize("law", [P.PS_DIFFUSION, P.PS_INTERFACE])
+@pytest.mark.parametrize("implicit", [False, True])
+def test_growth_is_zero_without_load_or_area(law, implicit):
+    for elastic, area in ((0.0, 1.0), (-1e-6, 1.0), (1e-6, 0.0), (1e-6, -1.0)):
+        assert dissolved_growth(elastic, area, law, 1e-3, implicit) == 0.0
+        fn = max(elastic, 0.0) * 1e9
+        assert dissolution_step(pressure_solution_rate(law, 1.0, 1e-12, fn, area), 1.0, fn,
+                                1e9, implicit) == 0.0
 
 
 # ---------------------------------------------------------------- a contact as it forms

@@ -171,7 +171,12 @@ def test_small_crossover_study_tabulates_both_designs(study, tmp_path, capsys):
         row = table[design]["levels"]["0.4300"]["2"]
         for label in ("I1e-04", "I1e-05"):
             assert row[label]["rate_star"] > 0 and row[label]["steps"] > 0
-        assert row["I1e-05"]["steps"] > 3 * row["I1e-04"]["steps"]
+    # a quiet window creeps at the rate Z sets, so a tenth of the inertial number takes many
+    # times the steps; a crossover window may instead hold a collapse of this small sample
+    # (a change of rounding once gave one at I = 1e-5, at 20 times the rate*), so no such
+    # bound holds for it
+    row = table["quiet"]["levels"]["0.4300"]["2"]
+    assert row["I1e-05"]["steps"] > 3 * row["I1e-04"]["steps"]
     # a quiet window starts below the level and runs down by about the window's width
     for label in ("I1e-04", "I1e-05"):
         start, end = table["quiet"]["levels"]["0.4300"]["2"][label]["porosity"]

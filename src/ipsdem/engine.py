@@ -280,8 +280,8 @@ def _pair_gather(k0, k1, pi, pj, q, g):
         g[13 * GROW + c] = q[j, Q_W + 2]
 
 
-def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z, hist_dt,
-                  rescale, implicit, periodic, lx, ly, evaluate, last, fn_limit):
+def _pair_loop(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z, hist_dt,
+               rescale, implicit, periodic, lx, ly, evaluate, last, fn_limit):
     """Pairs ``k0 <= k < k1`` on their own, from their gathered inputs ``g``: the force on
     the owner ``pF``, the parts ``l_i n x Ft`` ``pti`` and ``l_j n x Ft`` ``ptj`` of the
     two torques (each sphere's torque is minus the sum of its parts), the normal force,
@@ -334,6 +334,18 @@ def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
             parea[k] = area
         over += fn > fn_limit * min(ri, rj)
     return over
+
+
+def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z, hist_dt,
+                  rescale, implicit, periodic, lx, ly, evaluate, last, fn_limit):
+    """:func:`_pair_loop` with ``rescale`` as a constant: a copy of the loop for each
+    value, so that the vectorised loop does not compute the rescaling it does not use
+    (it computes both sides of a branch and selects)."""
+    if rescale:
+        return _pair_loop(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
+                          hist_dt, True, implicit, periodic, lx, ly, evaluate, last, fn_limit)
+    return _pair_loop(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
+                      hist_dt, False, implicit, periodic, lx, ly, evaluate, last, fn_limit)
 
 
 def _pair_pass(pi, pj, q, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
@@ -616,6 +628,7 @@ _servo = njit(cache=True, inline="always")(_servo)
 # error_model="numpy": a division by zero gives inf or NaN (which the blow-up check
 # reports) instead of raising, so that the loop has no branch out of it and vectorises
 _pair_gather = njit(cache=True, error_model="numpy")(_pair_gather)
+_pair_loop = njit(cache=True, error_model="numpy", inline="always")(_pair_loop)
 _pair_compute = njit(cache=True, error_model="numpy", pipeline_class=_NoAliasCompiler)(
     _pair_compute)
 _pair_pass_serial = njit(cache=True, error_model="numpy")(_variant(_pair_pass, "_serial"))

@@ -22,11 +22,10 @@ import math
 from numba import njit
 
 from ipsdem.contact import (
-    dissolution_step,
+    dissolved_growth,
     lens_radius_sq_from_branch,
     linear_normal_force,
     plane_radius_sq,
-    pressure_solution_rate,
     tangential_spring,
 )
 
@@ -73,8 +72,7 @@ def pair_force(d0, d1, d2, ri, rj, u0, u1, u2, wi0, wi1, wi2, wj0, wj1, wj2,
         rescale)
     area = math.pi * lens_radius_sq_from_branch(ri, li)
     if law != 0:
-        delta += dissolution_step(pressure_solution_rate(law, c, z, fn, area), dt, fn, kn,
-                                  implicit)
+        delta += dissolved_growth(rsum - dist - delta, area, law, c * z * kn * dt, implicit)
     f0 = fn * nx + t0
     f1 = fn * ny + t1
     f2 = fn * nz + t2
@@ -115,8 +113,7 @@ def wall_force(h, nx, ny, nz, r, v0, v1, v2, w0, w1, w2, vwall_z, s0, s1, s2, de
         rescale)
     if law != 0:
         area = math.pi * plane_radius_sq(r, h)
-        delta += dissolution_step(pressure_solution_rate(law, c, z, fn, area), dt, fn, kn,
-                                  implicit)
+        delta += dissolved_growth(overlap - delta, area, law, c * z * kn * dt, implicit)
     return (fn, fn * nx + t0, fn * ny + t1, fn * nz + t2,
             -h * (ny * t2 - nz * t1), -h * (nz * t0 - nx * t2), -h * (nx * t1 - ny * t0),
             s0, s1, s2, delta)

@@ -7,7 +7,11 @@ tangential spring and slider -> pressure-solution rate and step.
 
 from ipsdem.contact.area import lens_radius_sq, lens_radius_sq_from_branch, plane_radius_sq
 from ipsdem.contact.normal import linear_normal_force
-from ipsdem.contact.pressure_solution import dissolution_step, pressure_solution_rate
+from ipsdem.contact.pressure_solution import (
+    dissolution_step,
+    dissolved_growth,
+    pressure_solution_rate,
+)
 from ipsdem.contact.tangential import tangential_spring
 
 __all__ = [
@@ -17,5 +21,6 @@ __all__ = [
     "linear_normal_force",
     "pressure_solution_rate",
     "dissolution_step",
+    "dissolved_growth",
     "tangential_spring",
 ]

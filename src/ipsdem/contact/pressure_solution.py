@@ -53,3 +53,25 @@ def dissolution_step(rate: float, dt: float, fn: float, kn: float, implicit: boo
         elastic = fn / kn
         return growth * elastic / (elastic + growth)
     return growth
+
+
+@njit(cache=True, inline="always")
+def dissolved_growth(elastic: float, area: float, law: int, k: float, implicit: bool) -> float:
+    """Growth of the dissolved overlap over one step: :func:`dissolution_step` of
+    :func:`pressure_solution_rate`, in one division instead of three.
+
+    With ``Fn = kn e`` (``e`` the elastic overlap) either law's rate is
+    ``V_ps = e K / (dt A^p)``, ``K = C Z kn dt``, ``p = 2`` (diffusion) or ``1``
+    (interface); so the explicit growth ``V_ps dt`` is ``e K / A^p`` and the implicit
+    ``V_ps dt / (1 + V_ps dt kn / Fn)`` is ``e K / (A^p + K)`` (derived from physics.md
+    section 2).  Each is the same for a law's rate ``V_ps`` put through
+    :func:`dissolution_step`, to rounding.  ``k`` is ``K`` (``c * z * kn * dt``), ``law`` one of the two laws (not
+    off).  Zero where the contact carries no load or has no area.
+    """
+    ap = area * area if law == PS_DIFFUSION else area
+    den = ap + k if implicit else ap
+    if elastic > 0.0 and area > 0.0:
+        # the fraction first: implicit, it rounds to at most 1, so the growth never
+        # exceeds e, not even by rounding
+        return elastic * (k / den)
+    return 0.0
