@@ -64,9 +64,9 @@ def dissolved_growth(elastic: float, area: float, law: int, k: float, implicit: 
     ``V_ps = e K / (dt A^p)``, ``K = C Z kn dt``, ``p = 2`` (diffusion) or ``1``
     (interface); so the explicit growth ``V_ps dt`` is ``e K / A^p`` and the implicit
     ``V_ps dt / (1 + V_ps dt kn / Fn)`` is ``e K / (A^p + K)`` (derived from physics.md
-    section 2).  Each is the same for a law's rate ``V_ps`` put through
-    :func:`dissolution_step`, to rounding.  ``k`` is ``K`` (``c * z * kn * dt``), ``law`` one of the two laws (not
-    off).  Zero where the contact carries no load or has no area.
+    section 2): the same as a law's rate put through :func:`dissolution_step`, to rounding.
+    ``k`` is ``K`` (``c * z * kn * dt``), ``law`` one of the two laws (not off).  Zero where
+    the contact carries no load or has no area.
     """
     ap = area * area if law == PS_DIFFUSION else area
     den = ap + k if implicit else ap
