@@ -102,9 +102,7 @@ class ResultsWriter:
         writer = cls(tmp, config_toml, phase_names, columns)
         for group, data in (("timeseries", timeseries), ("cycles", cycles)):
             for name, arr in data.items():
-                ds = writer.h5[group][name]
-                ds.resize((len(arr),))
-                ds[:] = arr
+                _extend(writer.h5[group][name], arr)
         copied = 0
         try:
             with h5py.File(path, "r", locking=False) as old:
@@ -128,13 +126,10 @@ class ResultsWriter:
         return {name: ds[()] for name, ds in self.h5[group].items()}
 
     def cycle(self, record: dict) -> None:
-        self.write_pending()
+        self.write_pending(flush=False)
         g = self.h5["cycles"]
         for name in CYCLES:
-            ds = g[name]
-            n = ds.shape[0]
-            ds.resize((n + 1,))
-            ds[n] = record[name]
+            _extend(g[name], [record[name]])
         self.h5.flush()
 
     def append(self, record: dict) -> None:
@@ -144,8 +139,9 @@ class ResultsWriter:
         if time.monotonic() - self.written_at >= WRITE_SECONDS:
             self.write_pending()
 
-    def write_pending(self) -> None:
-        """Write the samples waiting in memory, each column in one call, and flush."""
+    def write_pending(self, flush: bool = True) -> None:
+        """Write the samples waiting in memory, each column in one call, and flush (unless
+        ``flush`` is false: for the callers that write more and then flush once)."""
         self.written_at = time.monotonic()
         if not self.pending:
             return
@@ -153,16 +149,15 @@ class ResultsWriter:
         try:
             for c, name in enumerate(self.columns):
                 ds = ts[name]
-                n = ds.shape[0]
-                ds.resize((n + len(self.pending),))
-                ds[n:] = np.array([row[c] for row in self.pending], dtype=ds.dtype)
-            self.h5.flush()
+                _extend(ds, np.array([row[c] for row in self.pending], dtype=ds.dtype))
+            if flush:
+                self.h5.flush()
         except OSError as err:
             raise ResultsError(f"cannot write results to {self.path}: {err}") from None
         self.pending = []
 
     def snapshot(self, particles: dict, contacts: dict, attrs: dict) -> None:
-        self.write_pending()
+        self.write_pending(flush=False)
         g = self.h5["snapshots"].create_group(str(self.nsnap))
         for name in SNAPSHOT_PARTICLES:
             g.create_dataset(name, data=particles[name], compression="gzip", compression_opts=4)
@@ -238,3 +233,10 @@ def read_results(path: str | Path) -> Results:
             snapshots=snaps,
             cycles=cycles,
         )
+
+
+def _extend(ds, values) -> None:
+    """Append ``values`` to the 1-D resizable dataset ``ds``."""
+    n = ds.shape[0]
+    ds.resize((n + len(values),))
+    ds[n:] = values
