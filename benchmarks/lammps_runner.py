@@ -150,19 +150,22 @@ def write_data(p: Packing, path: Path) -> Path:
 
 
 def input_script(p: Packing, data: Path, pair: str, warm_steps: int, steps: int,
-                 skin_factor: float = SKIN_FACTOR) -> str:
+                 skin_factor: float = SKIN_FACTOR, friction: float = FRICTION,
+                 dt: float | None = None, dump: Path | None = None) -> str:
+    """The input for ``pair`` on packing ``p``; ``dump`` writes every atom's id, position
+    and velocity (full precision, sorted by id) after the last run."""
     k = repr(STIFFNESS)
-    dt = repr(time_step(p.r))
+    dt = repr(time_step(p.r) if dt is None else dt)
     skin = repr(skin_factor * float(p.r.min()))
     if pair == "classic":
         # Kn Kt gamma_n gamma_t xmu dampflag: no normal or tangential damping
-        pair_lines = (f"pair_style gran/hooke/history {k} {k} 0.0 0.0 {FRICTION!r} 0\n"
+        pair_lines = (f"pair_style gran/hooke/history {k} {k} 0.0 0.0 {friction!r} 0\n"
                       "pair_coeff * *")
     elif pair == "granular":
         # hooke k_n eta_n; tangential linear_history k_t x_gamma_t mu_s
         pair_lines = ("pair_style granular\n"
                       f"pair_coeff * * hooke {k} 0.0 tangential linear_history {k} 0.0 "
-                      f"{FRICTION!r}")
+                      f"{friction!r}")
     else:
         raise ValueError(pair)
     warm = f"run {warm_steps}\n" if warm_steps > 0 else ""
@@ -183,7 +186,14 @@ timestep {dt}
 thermo_style custom step atoms ke
 thermo 0
 {warm}run {steps}
-"""
+{_dump_line(dump)}"""
+
+
+def _dump_line(dump: Path | None) -> str:
+    if dump is None:
+        return ""
+    return (f"write_dump all custom {dump} id x y z vx vy vz modify sort id "
+            "format float %.17g\n")
 
 
 _LOOP = re.compile(r"Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps with (\d+) atoms")

@@ -94,8 +94,8 @@ import tomli_w
 
 HERE = Path(__file__).resolve().parent
 MAKE_B = HERE / "time_to_solution" / "make_B.toml"
-# the dissolved overlap's update in every creep run of a study, the fixed-Z ones too:
-# adaptive scaling's default, so that all settings compare on one update
+
+# the dissolved overlap's update in every creep run of a study, the fixed-Z ones too
 UPDATE = "implicit"
 
 

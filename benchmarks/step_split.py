@@ -32,7 +32,7 @@ def main() -> int:
     from ipsdem import engine
     from ipsdem.params import DT, KN, KS, LATERAL, LATERAL_PERIODIC, LX, LY, MAX_OVERLAP, MU
     from ipsdem.params import PS_C, PS_LAW, PS_UPDATE, PS_UPDATE_IMPLICIT, PS_Z
-    from ipsdem.params import ROTATE_RESCALE, ROTATION
+    from ipsdem.params import CONTACT_POINT, CONTACT_RADIUS, ROTATE_RESCALE, ROTATION
 
     set_threads(args.threads)
     packing = reference_packing(quiet=True)
@@ -51,6 +51,7 @@ def main() -> int:
             pF.copy(), pti.copy(), ptj.copy(), st.pfn.copy(), st.parea.copy(), par[KN], par[KS],
             par[MU], int(par[PS_LAW]), par[PS_C], par[PS_Z], par[DT],
             int(par[ROTATION]) == ROTATE_RESCALE, int(par[PS_UPDATE]) == PS_UPDATE_IMPLICIT,
+            int(par[CONTACT_POINT]) == CONTACT_RADIUS,
             int(box[LATERAL]) == LATERAL_PERIODIC, box[LX], box[LY], False, False,
             par[MAX_OVERLAP])
     pair_pass(*call)

@@ -477,7 +477,7 @@ def test_tangential_spring_rotation_project_and_rescale(theta):
     s = np.array([0.0, 2e-4, 0.0])  # tangent to n = z
     n = np.array([0.0, math.sin(theta), math.cos(theta)])  # z turned towards s by theta
     for rescale, length in ((False, 2e-4 * math.cos(theta)), (True, 2e-4)):
-        out = np.array(tangential_spring(*s, *n, 0.0, 0.0, 0.0, 1e-6, K, 1e9, rescale))
+        out = np.array(tangential_spring(*s, *n, 0.0, 0.0, 0.0, 1e-6, K, 1e9, rescale, False))
         p, force = out[:3], out[3:]
         assert abs(p @ n) < 1e-18
         np.testing.assert_allclose(np.linalg.norm(p), length, rtol=1e-15, atol=0)
@@ -578,7 +578,8 @@ def test_pieced_pair_pass_matches_the_contact_law_pair_by_pair(serial, monkeypat
                          *st.hs[k], st.hd[k], par[P.KN], par[P.KS], par[P.MU],
                          int(par[P.PS_LAW]), par[P.PS_C], par[P.PS_Z], 0.0,
                          int(par[P.ROTATION]) == P.ROTATE_RESCALE,
-                         int(par[P.PS_UPDATE]) == P.PS_UPDATE_IMPLICIT)
+                         int(par[P.PS_UPDATE]) == P.PS_UPDATE_IMPLICIT,
+                         int(par[P.CONTACT_POINT]) == P.CONTACT_RADIUS)
         touching += out[0] > 0
         assert out[1] == st.pfn[k], k  # exact
         assert (out[2], out[3], out[4]) == tuple(st.pF[k]), k
@@ -621,7 +622,8 @@ def test_the_pair_loop_advances_the_history_as_the_contact_law_does(law, update)
         engine._pair_gather(k0, k1, st.pi, st.pj, pk, g)
         engine._pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, par[P.KN],
                              par[P.KS], par[P.MU], law, c, z, dt, False,
-                             update == P.PS_UPDATE_IMPLICIT, True, lx, ly, False, True, 1e9)
+                             update == P.PS_UPDATE_IMPLICIT, False, True, lx, ly, False, True,
+                             1e9)
     touching = grown = 0
     for k in range(npair):
         i, j = st.pi[k], st.pj[k]
@@ -630,7 +632,7 @@ def test_the_pair_loop_advances_the_history_as_the_contact_law_does(law, update)
         out = pair_force(wrapped_image(d[0], lx), wrapped_image(d[1], ly), d[2], st.r[i],
                          st.r[j], u[0], u[1], u[2], *st.w[i], *st.w[j], *st.hs[k], st.hd[k],
                          par[P.KN], par[P.KS], par[P.MU], law, c, z, dt, False,
-                         update == P.PS_UPDATE_IMPLICIT)
+                         update == P.PS_UPDATE_IMPLICIT, False)
         touching += out[0] > 0
         grown += out[14] > st.hd[k]
         assert out[1] == pfn[k] and out[10] == parea[k], k

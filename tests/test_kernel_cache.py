@@ -18,7 +18,8 @@ PROBE = """
 import json, ipsdem
 from ipsdem.forces import wall_force
 out = wall_force(0.999, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                 0.0, 0.0, 0.0, 0.0, 1e6, 1e6, 0.5, 0, 0.0, 0.0, 1e-3, False, False)
+                 0.0, 0.0, 0.0, 0.0, 1e6, 1e6, 0.5, 0, 0.0, 0.0, 1e-3, False, False,
+                 False)
 print(json.dumps({"file": ipsdem.__file__, "fn": out[0],
                   "hits": sum(wall_force.stats.cache_hits.values()),
                   "misses": sum(wall_force.stats.cache_misses.values())}))

@@ -334,8 +334,8 @@ def test_disjoint_porosity_ranges_are_not_computed(tmp_path):
 
 # ------------------------------------------------------------------ figures and report
 def test_figures_are_written_for_every_set(sets):
-    expected = {"A": ["fig2"], "B": ["fig3"], "C": ["fig4"], "D": ["fig5"],
-                "E": ["fig6", "fig7"]}
+    expected = {"A": ["fig2"], "B": ["fig3", "rates"], "C": ["fig4", "rates"],
+                "D": ["fig5", "rates"], "E": ["fig6", "fig7"]}
     for key, d in sets.items():
         paths = make_figures(d)
         assert sorted(p.name for p in paths) == sorted(
@@ -354,7 +354,7 @@ def test_report_holds_tables_and_embedded_figures(sets, tmp_path):
     assert text.startswith("<!DOCTYPE html>")
     for key in "ABCDE":
         assert f"Set {key}: synthetic test" in text
-    assert text.count("data:image/png;base64,") == 6  # figures 2-7
+    assert text.count("data:image/png;base64,") == 9  # figures 2-7, and B-D's rate curves
     assert "stress exponent n of rate ~ stress^n" in text and "1.004" in text
     assert "<th>paper</th>" in text and "difference (this &minus; paper)" in text
     assert "quick: smaller and shorter" in text and "wall time" in text

@@ -11,6 +11,7 @@ from ipsdem.cli import main
 from ipsdem.config import load_config
 from ipsdem.experiments import SETS, plan
 from ipsdem.experiments.paper import run_set
+from ipsdem.plotting.figures import FIGURES
 
 # spheres per run for the end-to-end runs: as few as each geometry allows
 TINY = {"A": 300, "B": 60, "C": 60, "D": 60, "E": 200}
@@ -80,13 +81,16 @@ def test_each_set_runs_end_to_end_in_small(tmp_path, key):
     assert all(r["status"] == "complete" for r in manifest["runs"]), manifest["runs"]
     from ipsdem.experiments.paper import _analyse
 
-    _analyse(tmp_path)
+    report = _analyse(tmp_path)
+    assert report == tmp_path / "report.html"
+    page = report.read_text()
+    assert page.count("data:image/png;base64") == len(FIGURES[key])
+    assert {p.stem for p in (tmp_path / "figures").glob("*.png")} == set(FIGURES[key])
     assert json.loads((tmp_path / "manifest.json").read_text())["set"] == key
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["set"] == key and summary["numbers"]
     for n in summary["numbers"]:  # a number, or a note that says why not
         assert n["value"] is not None or n["note"]
-    assert list((tmp_path / "figures").glob("*.png"))
     slowing = []
     for r in manifest["runs"]:
         if r["params"].get("role") == "sample":

@@ -198,7 +198,7 @@ def _forming_contact(dt: float, update: int, z: float, speed: float, h_end: floa
         h = speed * dt * n
         out = pair_force(0.0, 0.0, 2.0 - h, 1.0, 1.0, 0.0, 0.0, -speed, 0.0, 0.0, 0.0,
                          0.0, 0.0, 0.0, 0.0, 0.0, 0.0, delta, K, K, 0.0, P.PS_DIFFUSION, C_D,
-                         z, dt, False, update == P.PS_UPDATE_IMPLICIT)
+                         z, dt, False, update == P.PS_UPDATE_IMPLICIT, False)
         fn, delta = out[1], out[14]
         gap = max(gap, delta - h)
     return fn, gap
@@ -421,23 +421,23 @@ temperature = 313.15
     assert sim.state.par[P.PS_Z] == pytest.approx(z_from_material("halite", 313.15) / 1e-12)
 
 
-def test_update_follows_the_scaling_unless_given():
-    """Unset, the update is the paper's explicit one with fixed Z and the implicit one with
-    adaptive Z, whose Z is far above the paper's (docs/config.md); the kernels get it."""
+def test_update_is_implicit_unless_given():
+    """Unset, the update is the convergent (implicit) one with either scaling; the literal
+    explicit update of the paper's text only when asked for (docs/config.md); the kernels
+    get it, and a configuration read back from results runs the same update."""
     def sim(extra):
         return Simulation(loads_config(lattice_config(
             extra_phases="[pressure_solution]\nz = 1e-13\n" + extra)))
 
-    for extra, want in (("", P.PS_UPDATE_EXPLICIT),
+    for extra, want in (("", P.PS_UPDATE_IMPLICIT),
                         ('scaling = "adaptive"', P.PS_UPDATE_IMPLICIT),
                         ('scaling = "adaptive"\nupdate = "explicit"', P.PS_UPDATE_EXPLICIT),
-                        ('update = "implicit"', P.PS_UPDATE_IMPLICIT)):
+                        ('update = "explicit"', P.PS_UPDATE_EXPLICIT)):
         s = sim(extra)
         assert s.state.par[P.PS_UPDATE] == want, extra
         name = "implicit" if want == P.PS_UPDATE_IMPLICIT else "explicit"
-        assert s.cfg.pressure_solution.step_update == name
-        # a configuration read back from results runs the same update
-        assert loads_config(s.cfg.to_toml()).pressure_solution.step_update == name
+        assert s.cfg.pressure_solution.update == name
+        assert loads_config(s.cfg.to_toml()).pressure_solution.update == name
 
 
 def test_pressure_solution_config_errors():
@@ -559,3 +559,29 @@ def test_sample_rate_bound_on_a_lattice_changes_little():
     z = {flag: _adaptive_lattice(flag).scaling.z for flag in (False, True)}
     assert z[True] <= z[False]
     assert z[True] > 0.8 * z[False]
+
+
+def test_growth_bound_reads_the_stiffness_of_the_phase():
+    """``Z_growth = f min(A^2) / (C k dt)`` with the ``k`` the kernel uses: a creep phase
+    that sets its own ``normal_stiffness`` (here 4x the material's) gets a bound 4x lower
+    than the material's stiffness would give (derived from the bound in scaling.py)."""
+    sim = Simulation(loads_config(lattice_config(nx=3, ny=3, nz=3, extra_phases="""
+[[phase]]
+kind = "hold"
+stress = 1e6
+pressure_solution = true
+normal_stiffness = 1.06e10
+until = { steps = 200 }
+[pressure_solution]
+z = 1e-12
+scaling = "adaptive"
+adaptive = { inertial_number = 0.5, max_growth = 1e-3 }
+""")))
+    sim.run(progress=False)
+    sc, st = sim.scaling, sim.state
+    assert st.par[P.KN] == 1.06e10
+    loaded = st.pfn > 0
+    area = st.parea[loaded][st.pfn[loaded] >= st.pfn[loaded].mean()]
+    want = 1e-3 * float(np.min(area * area)) / (sc.c * 1.06e10 * sim.derived.dt)
+    # the inertial bound is far above it at this target: the growth bound sets Z
+    np.testing.assert_allclose(sc.adaptive_target(), want, rtol=1e-12)

@@ -210,10 +210,10 @@ def test_update_option_reaches_every_creep_run(study, tmp_path):
     stages = stage_configs(study, args)
     creeps = [cfg for name, (cfg, _) in stages.items() if name != "make"]
     assert len(creeps) == 3
-    assert all(c.pressure_solution.step_update == "explicit" for c in creeps)
+    assert all(c.pressure_solution.update == "explicit" for c in creeps)
     # by default the adaptive scaling's update, in every run of the study
     default = stage_configs(study, stage_args(study, tmp_path, levels=[0.43], fixed_z=3e-14))
-    assert all(cfg.pressure_solution.step_update == "implicit"
+    assert all(cfg.pressure_solution.update == "implicit"
                for name, (cfg, _) in default.items() if name != "make")
 
 

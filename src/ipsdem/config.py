@@ -100,6 +100,10 @@ class Material(_Model):
     # tangent plane (LAMMPS gran/hooke/history, the paper's code) or also "rescale" it
     # to its old length
     tangential_rotation: Literal["project", "rescale"] = "project"
+    # where a contact's tangential force acts: "plane", the centre of the intersection
+    # circle (branch lengths; angular momentum conserved), or "radius", each sphere's own
+    # radius, with the spring incremented before it is rotated (LAMMPS gran/hooke/history)
+    contact_point: Literal["plane", "radius"] = "plane"
 
 
 class Walls(_Model):
@@ -188,11 +192,11 @@ class PressureSolution(_Model):
     prefactor: PositiveFloat | None = None  # default 2 pi (diffusion), 1 (interface)
     z: PositiveFloat | None = None  # model Z (m^3/(Pa s) diffusion, m/(Pa s) interface)
     walls: bool = False
-    # how the dissolved overlap grows over a step: "explicit" (delta += V_ps dt, paper
-    # section 3.1) or "implicit" (backward Euler on the elastic overlap: never past the
-    # total overlap, so no gap opens at a forming contact; docs/config.md); unset, it
-    # follows the scaling (``step_update``)
-    update: Literal["explicit", "implicit"] | None = None
+    # how the dissolved overlap grows over a step: "implicit" (backward Euler on the
+    # elastic overlap, the default: it converges with dt, also at a forming contact) or
+    # "explicit" (delta += V_ps dt, paper section 3.1 read literally: a forming contact
+    # dissolves more than its overlap in its first step, whatever dt; docs/config.md)
+    update: Literal["explicit", "implicit"] = "implicit"
     scaling: Literal["fixed", "adaptive"] = "fixed"
     adaptive: AdaptiveScaling = AdaptiveScaling()
     real: RealKinetics | None = None
@@ -214,14 +218,6 @@ class PressureSolution(_Model):
             return self.prefactor
         return 2.0 * math.pi if self.law == "diffusion" else 1.0
 
-    @property
-    def step_update(self) -> str:
-        """The update in force: ``update``, else implicit with adaptive scaling (whose Z is
-        far above the paper's, and the explicit update's gap at a forming contact grows with
-        Z; benchmarks/RESULTS.md) and explicit, the paper's, with fixed."""
-        if self.update is not None:
-            return self.update
-        return "implicit" if self.scaling == "adaptive" else "explicit"
 
 
 # --- phases -----------------------------------------------------------------

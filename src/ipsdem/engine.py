@@ -37,6 +37,8 @@ from ipsdem.forces import local_damping, pair_force, wall_force
 from ipsdem.neighbors import trigger_distance
 from ipsdem.params import (
     AREA,
+    CONTACT_POINT,
+    CONTACT_RADIUS,
     DAMPING,
     DT,
     GAIN,
@@ -281,7 +283,7 @@ def _pair_gather(k0, k1, pi, pj, q, g):
 
 
 def _pair_loop(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z, hist_dt,
-               rescale, implicit, periodic, lx, ly, evaluate, last, fn_limit):
+               rescale, implicit, at_radius, periodic, lx, ly, evaluate, last, fn_limit):
     """Pairs ``k0 <= k < k1`` on their own, from their gathered inputs ``g``: the force on
     the owner ``pF``, the parts ``l_i n x Ft`` ``pti`` and ``l_j n x Ft`` ``ptj`` of the
     two torques (each sphere's torque is minus the sum of its parts), the normal force,
@@ -314,7 +316,7 @@ def _pair_loop(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, 
             g[8 * GROW + q], g[9 * GROW + q], g[10 * GROW + q],
             g[11 * GROW + q], g[12 * GROW + q], g[13 * GROW + q],
             hs[0, k], hs[1, k], hs[2, k], hd[k], kn, ks, mu, law, c, z, hist_dt, rescale,
-            implicit)
+            implicit, at_radius)
         if not evaluate:
             hs[0, k] = s0
             hs[1, k] = s1
@@ -337,19 +339,21 @@ def _pair_loop(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, 
 
 
 def _pair_compute(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z, hist_dt,
-                  rescale, implicit, periodic, lx, ly, evaluate, last, fn_limit):
+                  rescale, implicit, at_radius, periodic, lx, ly, evaluate, last, fn_limit):
     """:func:`_pair_loop` with ``rescale`` as a constant: a copy of the loop for each
     value, so that the vectorised loop does not compute the rescaling it does not use
     (it computes both sides of a branch and selects)."""
     if rescale:
         return _pair_loop(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
-                          hist_dt, True, implicit, periodic, lx, ly, evaluate, last, fn_limit)
+                          hist_dt, True, implicit, at_radius, periodic, lx, ly, evaluate, last,
+                          fn_limit)
     return _pair_loop(k0, k1, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
-                      hist_dt, False, implicit, periodic, lx, ly, evaluate, last, fn_limit)
+                      hist_dt, False, implicit, at_radius, periodic, lx, ly, evaluate, last,
+                      fn_limit)
 
 
 def _pair_pass(pi, pj, q, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c, z,
-               hist_dt, rescale, implicit, periodic, lx, ly, evaluate, last, omax):
+               hist_dt, rescale, implicit, at_radius, periodic, lx, ly, evaluate, last, omax):
     """Every listed pair on its own (:func:`_pair_compute`), in pieces of ``PIECE`` pairs
     whose inputs are first gathered (:func:`_pair_gather`); ``g`` (T, NGATHER * GROW)
     holds one piece for each of the ``T`` threads, which share the list
@@ -364,8 +368,8 @@ def _pair_pass(pi, pj, q, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, 
             k1 = min(k0 + PIECE, ((t + 1) * npair) // nt)
             _pair_gather(k0, k1, pi, pj, q, gt)
             over += _pair_compute(k0, k1, gt, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu,
-                                  law, c, z, hist_dt, rescale, implicit, periodic, lx, ly,
-                                  evaluate, last, omax * kn)
+                                  law, c, z, hist_dt, rescale, implicit, at_radius, periodic,
+                                  lx, ly, evaluate, last, omax * kn)
     return over
 
 
@@ -435,6 +439,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
     mu = par[MU]
     rescale = int(par[ROTATION]) == ROTATE_RESCALE
     implicit = int(par[PS_UPDATE]) == PS_UPDATE_IMPLICIT
+    at_radius = int(par[CONTACT_POINT]) == CONTACT_RADIUS
     kwn = par[KWN]
     kws = par[KWS]
     muw = par[MUW]
@@ -473,7 +478,8 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
         vtop = box[VTOP]
         # pair pass: each pair on its own, gathered then computed in vector registers
         over = _pair_pass(pi, pj, pk, g, hs, hd, pF, pti, ptj, pfn, parea, kn, ks, mu, law, c,
-                          z, hist_dt, rescale, implicit, periodic, lx, ly, evaluate, last, omax)
+                          z, hist_dt, rescale, implicit, at_radius, periodic, lx, ly, evaluate,
+                          last, omax)
         # particle pass: walls, gravity, damping, second half kick; then, but for the
         # last step, the next step's first half kick and drift
         bad = 0  # particles too fast, not finite, or overlapping too much
@@ -512,7 +518,7 @@ def advance(nsteps, x, v, w, f, t, disp, r, m, inv_m, inv_i, pk,
                     h, nx, ny, nz, ri, pk[i, Q_V], pk[i, Q_V + 1], pk[i, Q_V + 2],
                     pk[i, Q_W], pk[i, Q_W + 1], pk[i, Q_W + 2], vz,
                     ws[i, slot, 0], ws[i, slot, 1], ws[i, slot, 2], wd[i, slot],
-                    kwn, kws, muw, wall_law, c, z, hist_dt, rescale, implicit)
+                    kwn, kws, muw, wall_law, c, z, hist_dt, rescale, implicit, at_radius)
                 if not evaluate:
                     ws[i, slot, 0] = s0
                     ws[i, slot, 1] = s1

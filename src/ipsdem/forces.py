@@ -15,6 +15,14 @@ and ``l_j = d - l_i`` from the centres (derived).  The tangential force ``Ft``
 acts on ``i`` at ``x_i - l_i n``, so the torque on ``i`` is ``-l_i n x Ft`` and
 on ``j`` (force ``-Ft`` at ``x_j + l_j n``) is ``-l_j n x Ft``; the pair exerts
 no net couple and angular momentum is conserved.
+
+With ``at_radius`` (``[material] contact_point = "radius"``) the contact point is
+taken at each sphere's own radius instead, ``l_i = r_i`` and ``l_j = r_j`` (and at
+the sphere's radius for a wall), for the contact point's velocity and the torques,
+and the tangential spring is incremented before it is rotated: the conventions of
+LAMMPS's ``gran/hooke/history``, which the paper ran.  The pair then exerts a couple
+``-(r_i + r_j - d) n x Ft`` of the order of the overlap, so angular momentum is not
+exactly conserved; the contact area is the intersection circle's in both.
 """
 
 import math
@@ -32,7 +40,7 @@ from ipsdem.contact import (
 
 @njit(cache=True, inline="always")
 def pair_force(d0, d1, d2, ri, rj, u0, u1, u2, wi0, wi1, wi2, wj0, wj1, wj2,
-               s0, s1, s2, delta, kn, ks, mu, law, c, z, dt, rescale, implicit):
+               s0, s1, s2, delta, kn, ks, mu, law, c, z, dt, rescale, implicit, at_radius):
     """One sphere-sphere contact, separation ``d = x_i - x_j`` (minimum image), relative
     velocity of the centres ``u = v_i - v_j``, angular velocities ``w_i``, ``w_j``.
 
@@ -40,10 +48,11 @@ def pair_force(d0, d1, d2, ri, rj, u0, u1, u2, wi0, wi1, wi2, wj0, wj1, wj2,
     overlap (its history); ``dt`` the step over which the history advances
     (0 to evaluate without advancing), ``rescale`` how the spring is rotated
     (see :func:`ipsdem.contact.tangential_spring`), ``implicit`` how delta advances (see
-    :func:`ipsdem.contact.dissolution_step`).  Returns 15 values:
+    :func:`ipsdem.contact.dissolution_step`), ``at_radius`` where the contact point lies
+    (module docstring).  Returns 15 values:
     ``touch`` (1.0 if the spheres intersect, else 0.0 and everything else 0: the history is
     lost when the contact is, paper section 3.1), ``Fn``, the force on ``i``
-    ``F`` (3), ``n x Ft`` (3), the branch lengths ``l_i``, ``l_j``, the contact
+    ``F`` (3), ``n x Ft`` (3), the lever arms ``l_i``, ``l_j``, the contact
     area ``A``, the new ``s`` (3) and the new ``delta``.
     """
     dist2 = d0 * d0 + d1 * d1 + d2 * d2
@@ -57,8 +66,9 @@ def pair_force(d0, d1, d2, ri, rj, u0, u1, u2, wi0, wi1, wi2, wj0, wj1, wj2,
     ny = d1 * inv
     nz = d2 * inv
     fn = linear_normal_force(kn, rsum - dist, delta)
-    li = 0.5 * (dist2 + ri * ri - rj * rj) * inv
-    lj = dist - li
+    branch = 0.5 * (dist2 + ri * ri - rj * rj) * inv
+    li = ri if at_radius else branch
+    lj = rj if at_radius else dist - branch
     # velocity of i's contact point relative to j's: v_i - v_j - (l_i w_i + l_j w_j) x n
     wr0 = li * wi0 + lj * wj0
     wr1 = li * wi1 + lj * wj1
@@ -69,8 +79,8 @@ def pair_force(d0, d1, d2, ri, rj, u0, u1, u2, wi0, wi1, wi2, wj0, wj1, wj2,
     vn = vc0 * nx + vc1 * ny + vc2 * nz
     s0, s1, s2, t0, t1, t2 = tangential_spring(
         s0, s1, s2, nx, ny, nz, vc0 - vn * nx, vc1 - vn * ny, vc2 - vn * nz, dt, ks, mu * fn,
-        rescale)
-    area = math.pi * lens_radius_sq_from_branch(ri, li)
+        rescale, at_radius)
+    area = math.pi * lens_radius_sq_from_branch(ri, branch)
     if law != 0:
         delta += dissolved_growth(rsum - dist - delta, area, law, c * z * kn * dt, implicit)
     f0 = fn * nx + t0
@@ -89,14 +99,15 @@ def pair_force(d0, d1, d2, ri, rj, u0, u1, u2, wi0, wi1, wi2, wj0, wj1, wj2,
 
 @njit(cache=True, inline="always")
 def wall_force(h, nx, ny, nz, r, v0, v1, v2, w0, w1, w2, vwall_z, s0, s1, s2, delta,
-               kn, ks, mu, law, c, z, dt, rescale, implicit):
+               kn, ks, mu, law, c, z, dt, rescale, implicit, at_radius):
     """One sphere-wall contact: centre at distance ``h`` from the wall, normal ``n``
     pointing from the wall into the sphere; the wall moves at ``vwall_z`` along z.
 
     Same laws as between spheres, with the wall's stiffness and friction
     (paper section 3.1); the contact point lies on the wall, at the branch
-    length ``h``; ``law`` is 0 unless pressure solution acts at walls, with
-    the area of the circle where the plane cuts the sphere.  Returns 11
+    length ``h`` (with ``at_radius``, at the sphere's radius ``r``); ``law`` is 0 unless
+    pressure solution acts at walls, with the area of the circle where the plane cuts the
+    sphere.  Returns 11
     values: ``Fn``, the force ``F`` (3) and torque (3) on the sphere, the new
     ``s`` (3) and ``delta`` (all zero when out of contact).
     """
@@ -104,18 +115,19 @@ def wall_force(h, nx, ny, nz, r, v0, v1, v2, w0, w1, w2, vwall_z, s0, s1, s2, de
     if overlap <= 0.0:
         return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     fn = linear_normal_force(kn, overlap, delta)
-    vc0 = v0 - h * (w1 * nz - w2 * ny)
-    vc1 = v1 - h * (w2 * nx - w0 * nz)
-    vc2 = v2 - h * (w0 * ny - w1 * nx) - vwall_z
+    arm = r if at_radius else h
+    vc0 = v0 - arm * (w1 * nz - w2 * ny)
+    vc1 = v1 - arm * (w2 * nx - w0 * nz)
+    vc2 = v2 - arm * (w0 * ny - w1 * nx) - vwall_z
     vn = vc0 * nx + vc1 * ny + vc2 * nz
     s0, s1, s2, t0, t1, t2 = tangential_spring(
         s0, s1, s2, nx, ny, nz, vc0 - vn * nx, vc1 - vn * ny, vc2 - vn * nz, dt, ks, mu * fn,
-        rescale)
+        rescale, at_radius)
     if law != 0:
         area = math.pi * plane_radius_sq(r, h)
         delta += dissolved_growth(overlap - delta, area, law, c * z * kn * dt, implicit)
     return (fn, fn * nx + t0, fn * ny + t1, fn * nz + t2,
-            -h * (ny * t2 - nz * t1), -h * (nz * t0 - nx * t2), -h * (nx * t1 - ny * t0),
+            -arm * (ny * t2 - nz * t1), -arm * (nz * t0 - nx * t2), -arm * (nx * t1 - ny * t0),
             s0, s1, s2, delta)
 
 

@@ -36,10 +36,14 @@ MAX_OVERLAP = 15  # blow-up guard: largest elastic overlap / radius allowed [-]
 ROTATION = 16  # tangential spring into the new tangent plane: 0 project, 1 project and rescale
 PS_UPDATE = 17  # growth of the dissolved overlap per step: 0 explicit (the paper), 1 implicit
 MARGIN = 18  # inner-list margin [m], below SKIN; 0 (or >= SKIN): one list, no inner one
-NPAR = 19
+CONTACT_POINT = 19  # 0: on the intersection plane (branch lengths), 1: at each radius (LAMMPS)
+NPAR = 20
 
 ROTATE_PROJECT = 0
 ROTATE_RESCALE = 1
+
+CONTACT_PLANE = 0
+CONTACT_RADIUS = 1
 
 PS_OFF = 0
 PS_DIFFUSION = 1

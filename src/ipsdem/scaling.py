@@ -77,7 +77,6 @@ class Scaling:
         self.d_mean = 2.0 * derived.r_mean
         self.dt = derived.dt
         self.density = cfg.material.density
-        self.kn = cfg.material.normal_stiffness
         self.real = ps.real
         self.z_real = ps.real.real_z() if ps.real is not None else None
         if ps.z is not None:
@@ -90,7 +89,7 @@ class Scaling:
         if restore is None:
             state.par[P.PS_C] = self.c
             state.par[P.PS_WALLS] = 1.0 if ps.walls else 0.0
-            state.par[P.PS_UPDATE] = UPDATE_CODES[ps.step_update]
+            state.par[P.PS_UPDATE] = UPDATE_CODES[ps.update]
             state.par[P.PS_LAW] = P.PS_OFF
         self.active = False
         self.sigma_ref = float("nan")
@@ -206,13 +205,14 @@ class Scaling:
         area = st.parea[loaded]
         strong = fn >= fn.mean()
         fn, area = fn[strong], area[strong]
+        kn = float(st.par[P.KN])  # the stiffness in force: a phase may set its own
         if self.law == "diffusion":
             a2 = area * area  # (called every chunk: each pass over the contacts counts)
             q = self.c * fn / a2
-            z_growth = a.max_growth * float(np.min(a2)) / (self.c * self.kn * self.dt)
+            z_growth = a.max_growth * float(np.min(a2)) / (self.c * kn * self.dt)
         else:
             q = self.c * fn / area
-            z_growth = a.max_growth * float(np.min(area)) / (self.c * self.kn * self.dt)
+            z_growth = a.max_growth * float(np.min(area)) / (self.c * kn * self.dt)
         speed = a.inertial_number * math.sqrt(self.sigma_ref / self.density)
         z_inertial = speed / float(q.mean())
         target = min(z_inertial, z_growth)

@@ -205,6 +205,8 @@ class Simulation:
         par[P.MU] = mat.friction
         par[P.ROTATION] = (P.ROTATE_RESCALE if mat.tangential_rotation == "rescale"
                            else P.ROTATE_PROJECT)
+        par[P.CONTACT_POINT] = (P.CONTACT_RADIUS if mat.contact_point == "radius"
+                                else P.CONTACT_PLANE)
         par[P.KWN] = walls.stiffness
         par[P.KWS] = walls.shear_stiffness or walls.stiffness
         par[P.MUW] = walls.friction

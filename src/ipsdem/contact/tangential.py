@@ -10,7 +10,8 @@ ROUNDOFF = 1e-16
 
 
 @njit(cache=True, inline="always")
-def tangential_spring(s0, s1, s2, nx, ny, nz, vt0, vt1, vt2, dt, ks, fmax, rescale):
+def tangential_spring(s0, s1, s2, nx, ny, nz, vt0, vt1, vt2, dt, ks, fmax, rescale,
+                      increment_first):
     """Advance a contact's tangential spring by one step and return its force.
 
     ``s`` is the stored tangential displacement of the contact.  It is first
@@ -18,13 +19,19 @@ def tangential_spring(s0, s1, s2, nx, ny, nz, vt0, vt1, vt2, dt, ks, fmax, resca
     ``gran/hooke/history``, which the paper used; this shortens ``s`` by a
     factor ``cos(theta)`` for a rotation ``theta`` of the normal in one step,
     second order in ``dt``), and with ``rescale`` then stretched back to its
-    old length; then it is incremented by ``vt * dt``; the force is
+    old length; then it is incremented by ``vt * dt``.  With ``increment_first`` the
+    increment comes before the rotation, LAMMPS's order (``gran/hooke/history``: the two
+    orders agree but for rounding, since ``vt`` lies in the tangent plane).  The force is
     ``Ft = -ks * s`` capped by the slider ``|Ft| <= fmax = mu * Fn``, and on
     sliding ``s`` is reset to ``-Ft / ks`` (paper section 3.1, physics.md
     section 1).
 
     Returns ``(s0, s1, s2, f0, f1, f2)``: the new displacement and the force.
     """
+    if increment_first:
+        s0 += vt0 * dt
+        s1 += vt1 * dt
+        s2 += vt2 * dt
     sn = s0 * nx + s1 * ny + s2 * nz
     p0 = s0 - sn * nx
     p1 = s1 - sn * ny
@@ -38,9 +45,10 @@ def tangential_spring(s0, s1, s2, nx, ny, nz, vt0, vt1, vt2, dt, ks, fmax, resca
             p0 *= scale
             p1 *= scale
             p2 *= scale
-    p0 += vt0 * dt
-    p1 += vt1 * dt
-    p2 += vt2 * dt
+    if not increment_first:
+        p0 += vt0 * dt
+        p1 += vt1 * dt
+        p2 += vt2 * dt
     f0 = -ks * p0
     f1 = -ks * p1
     f2 = -ks * p2

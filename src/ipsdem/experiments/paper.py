@@ -3,7 +3,8 @@
 The set's runs are written as plain TOML configs (``DIR/configs``), run as a
 sweep on dask.distributed (a run that another starts from goes first), and
 listed in ``DIR/manifest.json`` with their parameters, outcome and cost;
-then the summary (``summary.json``) and the figures (``figures/``) are made.
+then the summary (``summary.json``), the figures (``figures/``) and the set's HTML
+report (``report.html``, the page ``ipsdem report DIR`` writes) are made.
 Re-running the same command skips complete runs and resumes interrupted ones.
 """
 
@@ -118,21 +119,17 @@ def paper_command(set_key: str, quick: bool, out_dir: Path | None, configs_only:
     except ConfigError as err:
         raise click.ClickException(str(err)) from None
     failed = [r for r in manifest["runs"] if r["status"] != "complete"]
-    _analyse(out_dir)
+    report = _analyse(out_dir)
     click.echo(f"{len(manifest['runs']) - len(failed)} of {len(manifest['runs'])} runs complete "
-               f"({mode}); manifest, summary and figures in {out_dir}")
+               f"({mode}); manifest, summary and figures in {out_dir}; report: {report}")
     if failed:
         for r in failed:
             click.echo(f"  {r['name']}: {r['status']} {r['error'] or ''}", err=True)
         raise SystemExit(1)
 
 
-def _analyse(out_dir: Path) -> None:
-    """Summary numbers and figures of a set directory (skipped if the plotting is absent)."""
-    try:
-        from ipsdem.experiments.summary import summarize
-        from ipsdem.plotting.figures import make_figures
-    except ImportError:  # pragma: no cover - both ship with the package
-        return
-    summarize(out_dir)
-    make_figures(out_dir)
+def _analyse(out_dir: Path) -> Path:
+    """Summary, figures and the HTML report of a set directory; returns the report's path."""
+    from ipsdem.report import write_report
+
+    return write_report([out_dir], out_dir / "report.html")

@@ -44,8 +44,23 @@ def _fmt(v: float) -> str:
     return f"{v:g}"
 
 
+@dataclass(frozen=True)
+class Making:
+    """How a sample is made (paper section 3.4): settle under gravity with damping, then
+    ``cycles`` dry load cycles between 1x and 10x the test stress (until the porosity changes
+    by less than 0.1 % a cycle), then the test load.  ``damping`` is the local damping of
+    cycling and loading (the paper turns damping off after settling: 0); ``friction`` the
+    grains' friction while settling and cycling (None: the run's own)."""
+
+    damping: float = 0.1
+    friction: float | None = None
+
+
+MAKING = Making()
+
+
 def _making(stress: float, cycles: int | None, settle_steps: int,
-            r_mean: float = 1.0) -> list[dict]:
+            r_mean: float = 1.0, how: Making = MAKING) -> list[dict]:
     """Sample making: settle under gravity with damping, cycle 1x-10x, load (paper 3.4).
 
     Gravity is ``9.81 / r_mean^2`` (r in m): the grains then settle in the same
@@ -53,13 +68,14 @@ def _making(stress: float, cycles: int | None, settle_steps: int,
     and the time step as ``r^1.5``; derived); its stress stays far below the
     test stress.
     """
+    prep = {} if how.friction is None else {"friction": how.friction}
     phases = [{"name": "settle", "kind": "settle", "gravity": 9.81 / r_mean**2,
-               "until": {"steps": settle_steps}}]
+               "until": {"steps": settle_steps}, **prep}]
     if cycles:
-        phases.append({"name": "cycle", "kind": "cycle", "stress": stress, "damping": 0.1,
-                       "tolerance": 0.001, "max_cycles": cycles,
-                       "until": {"steps": 200000 * cycles}})
-    phases.append({"name": "load", "kind": "load", "stress": stress, "damping": 0.1,
+        phases.append({"name": "cycle", "kind": "cycle", "stress": stress,
+                       "damping": how.damping, "tolerance": 0.001, "max_cycles": cycles,
+                       "until": {"steps": 200000 * cycles}, **prep})
+    phases.append({"name": "load", "kind": "load", "stress": stress, "damping": how.damping,
                    "until": {"settled": 1e-5, "steps": 200000}})
     return phases
 
@@ -152,8 +168,9 @@ def set_d(quick: bool) -> SetPlan:
     sample["phase"] = _making(1e6, 3 if quick else 5, 300000)
     plan.runs.append(RunSpec("D_sample", sample, {"friction": 0.01, "role": "sample",
                                                   "count": count}))
-    # 1,000 model seconds at the paper's Z = 1e-13 and 1 MPa, r = 1: t* = 1e-4
-    until = {"strain": 0.04, "steps": 400000} if quick else {"time_star": 1e-4}
+    # the paper ran 1,000 model seconds (t* = 1e-4 at its Z = 1e-13, 1 MPa and r = 1) and
+    # read the rates at 34 % and 28 %: here each friction runs on to 28 %
+    until = {"strain": 0.04, "steps": 400000} if quick else {"porosity": 0.28}
     for mu in frictions:
         cfg = {k: copy.deepcopy(v) for k, v in sample.items() if k != "phase"}
         cfg["sample"] = {"source": "checkpoint", "path": "D_sample.h5"}

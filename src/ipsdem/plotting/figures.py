@@ -48,8 +48,8 @@ from ipsdem.experiments.summary import (
 __all__ = ["CAPTIONS", "FIGURES", "make_figures", "new_figure", "save_figure"]
 
 #: The figures of each set.
-FIGURES = {"A": ("fig2",), "B": ("fig3",), "C": ("fig4",), "D": ("fig5",),
-           "E": ("fig6", "fig7")}
+FIGURES = {"A": ("fig2",), "B": ("fig3", "rates"), "C": ("fig4", "rates"),
+           "D": ("fig5", "rates"), "E": ("fig6", "fig7")}
 
 #: What each figure shows (for the report), after the paper's captions.
 CAPTIONS = {
@@ -64,6 +64,10 @@ CAPTIONS = {
              "highest friction; dashed lines are least-squares power laws (slope +- standard "
              "error). The paper: slope 1.004 +- 0.001 at 30.5 %, the same at mu = 0.6 with "
              "rates about 3x lower."),
+    "rates": ("The curves behind the set's figure: the strain rate at one fixed Z (rate / Z = "
+              "rate* sigma / r_min^3) against porosity for every run, one colour per run, "
+              "solid at the lower friction and dashed at the higher where the set has two. "
+              "Vertical lines: the porosities the paper reads its numbers at."),
     "fig4": ("Figure 4 equivalent (set C): strain rate at one porosity against particle radius, "
              "for both friction coefficients, normalised by the rate at the largest radius and "
              "highest friction, with power-law fits. The paper: slope close to -3 for both."),
@@ -417,7 +421,44 @@ def fig7(data: SetData, summary: dict) -> Figure:
     return fig
 
 
-DRAW = {"fig2": fig2, "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig6": fig6, "fig7": fig7}
+# ------------------------------------------------------------------ every set's curves
+def rates(data: SetData, summary: dict) -> Figure:
+    """rate / Z against porosity for every run of the set (the data behind Figures 3-5)."""
+    from matplotlib import colormaps
+
+    fig = new_figure(7.0, 5.0)
+    ax = fig.add_subplot()
+    runs = data.usable
+    if not runs:
+        _message(ax, "no run with a rate curve")
+    vary = {"B": "stress", "C": "radius", "D": "friction"}.get(data.set)
+    mus = sorted({r.param("friction") for r in runs if r.param("friction") is not None})
+    cmap = colormaps["viridis"]
+    for k, run in enumerate(runs):
+        c = run.curve
+        ok = np.isfinite(c.rate) & (c.rate > 0)
+        style = "--" if data.set != "D" and len(mus) > 1 and run.param("friction") == mus[-1] \
+            else "-"
+        label = (f"{vary} = {_fmt(run.param(vary))}" if vary and data.set != "D" else run.name)
+        if data.set != "D" and len(mus) > 1:
+            label += f", mu = {_fmt(run.param('friction'))}"
+        ax.plot(100 * c.porosity[ok], c.rate[ok] * run.stress / run.r_min**3, style,
+                color=cmap(k / max(len(runs) - 1, 1)), lw=1.2, label=label)
+    target = PAPER.get(data.set, {}).get("porosity")
+    marks = [target] if target else list(PAPER.get(data.set, {}).get("log10_drop", {}))
+    for p in marks:
+        ax.axvline(100 * p, color="0.5", ls=":", lw=1)
+    _porosity_axis(ax)
+    ax.set_yscale("log")
+    ax.set_ylabel("strain rate / Z = rate* sigma / r_min^3 [Pa m^-3]")
+    ax.set_title(f"Set {data.set}{_quick_tag(data)}: strain rate against porosity, every run")
+    if runs:
+        ax.legend(fontsize=7, ncol=2)
+    _footnote(fig, [_missing(data)])
+    return fig
+
+
+DRAW = {"rates": rates, "fig2": fig2, "fig3": fig3, "fig4": fig4, "fig5": fig5, "fig6": fig6, "fig7": fig7}
 
 
 def make_figures(set_dir, *, data: SetData | None = None, summary: dict | None = None,
