@@ -31,6 +31,31 @@ def test_configs_only_writes_valid_configs(tmp_path, key, quick):
         assert cfg.phase[-1].pressure_solution or cfg.phase[-1].kind == "load"
 
 
+def test_quick_presets_run_to_the_papers_porosities():
+    """The quick sets end where the paper reads its numbers (B, C 30 %, D 28 %, E 25 %,
+    A 30 %), with a step limit so that every run ends; B and C run two samples."""
+    goals = {"A": 0.30, "B": 0.30, "C": 0.30, "D": 0.28, "E": 0.25}
+    for key, goal in goals.items():
+        p = plan(key, quick=True)
+        creeps = [r for r in p.runs if r.params.get("role") != "sample"]
+        for r in creeps:
+            until = r.config["phase"][-1]["until"]
+            assert until["porosity"] == goal and until["steps"] > 0, r.name
+        if key in "BC":
+            seeds = {r.params["seed"] for r in creeps}
+            assert seeds == {1, 2}
+            assert len({r.config["run"]["seed"] for r in creeps}) == 2
+
+
+def test_samples_are_made_without_damping_after_settling():
+    """The paper turns damping off after settling: cycling and loading run undamped."""
+    for key in "ABCDE":
+        for r in plan(key).runs:
+            for ph in r.config["phase"]:
+                if ph["kind"] in ("cycle", "load"):
+                    assert ph["damping"] == 0.0, (key, r.name, ph["name"])
+
+
 def test_presets_follow_the_paper():
     """Particle numbers, stresses, radii and frictions of physics.md section 5."""
     b = plan("B")
@@ -53,7 +78,8 @@ def test_presets_follow_the_paper():
 
 
 def shrink(p, count):
-    """The quick plan with fewer spheres and a short creep."""
+    """The quick plan with fewer spheres, one sample of each setting and a short creep."""
+    p.runs = [run for run in p.runs if run.params.get("seed", 1) == 1]
     for run in p.runs:
         cfg = run.config
         if cfg["sample"]["source"] == "random":

@@ -9,7 +9,9 @@ from it (``[sample] source = "checkpoint"``).
 Creep uses the adaptive (quasi-static) Z of :mod:`ipsdem.scaling`, starting
 from the paper's model Z; results are compared in dimensionless units, which
 do not depend on Z.  ``quick`` gives the same set smaller: fewer spheres,
-fewer runs, a shorter creep; its numbers are then taken where the runs got to.
+fewer runs, but the paper's end conditions (B and C to 30 %, D to 28 %, E to 25 %,
+A to 30 %), so that its numbers are read where the paper reads them; B and C run two
+samples (seeds) of each setting, so that the exponents carry the samples' scatter.
 """
 
 from __future__ import annotations
@@ -52,10 +54,12 @@ class Making:
     cycling and loading (the paper turns damping off after settling: 0); ``friction`` the
     grains' friction while settling and cycling (None: the run's own)."""
 
-    damping: float = 0.1
+    damping: float = 0.0
     friction: float | None = None
 
 
+#: the paper's procedure: no damping after settling (studies/sample_making.py measures the
+#: others); the grains' own friction throughout unless the paper states another
 MAKING = Making()
 
 
@@ -78,6 +82,19 @@ def _making(stress: float, cycles: int | None, settle_steps: int,
     phases.append({"name": "load", "kind": "load", "stress": stress, "damping": how.damping,
                    "until": {"settled": 1e-5, "steps": 200000}})
     return phases
+
+
+#: a quick creep's step limit, far beyond what its porosity goal takes: a run that cannot
+#: get there still ends
+QUICK_STEPS = 4_000_000
+
+
+def _seeds(quick: bool) -> tuple[int, ...]:
+    return (1, 2) if quick else (1,)
+
+
+def _tag(seed: int, quick: bool) -> str:
+    return f"_seed={seed}" if quick else ""
 
 
 def _creep(stress: float, until: dict) -> dict:
@@ -116,7 +133,7 @@ def set_a(quick: bool) -> SetPlan:
     real = {"radius": 31.5e-6, **HALITE_40C}  # r_min = 1 stands for 31.5 um (Table 1)
     cfg = _base(count, {"distribution": "uniform", "min": 1.0, "max": 1.12},
                 {"lateral": "cylinder", "radius": radius}, 0.6, 0.1, 1e-13, 1, real)
-    until = {"strain": 0.05, "steps": 400000} if quick else {"porosity": 0.30}
+    until = {"porosity": 0.30, "steps": QUICK_STEPS} if quick else {"porosity": 0.30}
     cfg["phase"] = _making(1.08e6, 10, 400000) + [_creep(1.08e6, until)]
     plan = SetPlan("A", "Set A: comparison with wet halite (20,000 spheres, cylinder)", quick,
                    real={"radius": 31.5e-6, "temperature": 313.15, "material": "halite"})
@@ -129,15 +146,16 @@ def set_b(quick: bool) -> SetPlan:
     count = 400 if quick else 4500
     stresses = [1e5, 3.2e5, 1e6] if quick else [1e5, 1.8e5, 3.2e5, 5.6e5, 1e6]
     plan = SetPlan("B", "Set B: stress dependence (4,500 spheres of radius 0.5)", quick)
-    until = {"strain": 0.04, "steps": 400000} if quick else {"porosity": 0.30}
+    until = {"porosity": 0.30, "steps": QUICK_STEPS} if quick else {"porosity": 0.30}
     for mu in (0.01, 0.6):
         for s in stresses:
-            cfg = _base(count, {"distribution": "constant", "value": 0.5},
-                        _periodic(count, 1.0, 4500), mu, 0.0, 1e-13, 1)
-            cfg["phase"] = _making(s, 3 if quick else 5, 300000, 0.5) + [_creep(s, until)]
-            plan.runs.append(RunSpec(f"B_stress={_fmt(s)}_friction={mu}", cfg,
-                                     {"stress": s, "friction": mu, "radius": 0.5,
-                                      "count": count}))
+            for seed in _seeds(quick):
+                cfg = _base(count, {"distribution": "constant", "value": 0.5},
+                            _periodic(count, 1.0, 4500), mu, 0.0, 1e-13, seed)
+                cfg["phase"] = _making(s, 5, 300000, 0.5) + [_creep(s, until)]
+                plan.runs.append(RunSpec(f"B_stress={_fmt(s)}_friction={mu}{_tag(seed, quick)}",
+                                         cfg, {"stress": s, "friction": mu, "radius": 0.5,
+                                               "count": count, "seed": seed}))
     return plan
 
 
@@ -146,15 +164,16 @@ def set_c(quick: bool) -> SetPlan:
     count = 400 if quick else 4500
     radii = [0.1, 0.32, 1.0] if quick else [0.1, 0.18, 0.32, 0.56, 1.0]
     plan = SetPlan("C", "Set C: grain-size dependence (4,500 spheres a run)", quick)
-    until = {"strain": 0.04, "steps": 400000} if quick else {"porosity": 0.30}
+    until = {"porosity": 0.30, "steps": QUICK_STEPS} if quick else {"porosity": 0.30}
     for mu in (0.01, 0.6):
         for r in radii:
-            cfg = _base(count, {"distribution": "constant", "value": r},
-                        _periodic(count, 2 * r, 4500), mu, 0.0, 1e-14, 1)
-            cfg["phase"] = _making(1e6, 3 if quick else 5, 300000, r) + [_creep(1e6, until)]
-            plan.runs.append(RunSpec(f"C_radius={_fmt(r)}_friction={mu}", cfg,
-                                     {"radius": r, "friction": mu, "stress": 1e6,
-                                      "count": count}))
+            for seed in _seeds(quick):
+                cfg = _base(count, {"distribution": "constant", "value": r},
+                            _periodic(count, 2 * r, 4500), mu, 0.0, 1e-14, seed)
+                cfg["phase"] = _making(1e6, 5, 300000, r) + [_creep(1e6, until)]
+                plan.runs.append(RunSpec(f"C_radius={_fmt(r)}_friction={mu}{_tag(seed, quick)}",
+                                         cfg, {"radius": r, "friction": mu, "stress": 1e6,
+                                               "count": count, "seed": seed}))
     return plan
 
 
@@ -165,19 +184,20 @@ def set_d(quick: bool) -> SetPlan:
     plan = SetPlan("D", "Set D: effect of friction (one sample, eight frictions)", quick)
     sample = _base(count, {"distribution": "constant", "value": 1.0},
                    _periodic(count, 2.0, 4500), 0.01, 0.0, 1e-13, 1)
-    sample["phase"] = _making(1e6, 3 if quick else 5, 300000)
+    sample["phase"] = _making(1e6, 5, 300000)
     plan.runs.append(RunSpec("D_sample", sample, {"friction": 0.01, "role": "sample",
                                                   "count": count}))
     # the paper ran 1,000 model seconds (t* = 1e-4 at its Z = 1e-13, 1 MPa and r = 1) and
     # read the rates at 34 % and 28 %: here each friction runs on to 28 %
-    until = {"strain": 0.04, "steps": 400000} if quick else {"porosity": 0.28}
+    until = {"porosity": 0.28, "steps": QUICK_STEPS} if quick else {"porosity": 0.28}
     for mu in frictions:
         cfg = {k: copy.deepcopy(v) for k, v in sample.items() if k != "phase"}
         cfg["sample"] = {"source": "checkpoint", "path": "D_sample.h5"}
         cfg["domain"] = {"lateral": "periodic"}
         cfg["material"]["friction"] = mu
-        cfg["phase"] = [{"name": "load", "kind": "load", "stress": 1e6, "damping": 0.1,
-                         "until": {"settled": 1e-5, "steps": 100000}}, _creep(1e6, until)]
+        cfg["phase"] = [{"name": "load", "kind": "load", "stress": 1e6,
+                         "damping": MAKING.damping, "until": {"settled": 1e-5, "steps": 100000}},
+                        _creep(1e6, until)]
         plan.runs.append(RunSpec(f"D_friction={mu}", cfg, {"friction": mu, "stress": 1e6,
                                                            "count": count},
                                  depends_on="D_sample"))
@@ -189,7 +209,7 @@ def set_e(quick: bool) -> SetPlan:
     count = 500 if quick else 10000
     cvs = [0.0, 0.2, 0.4] if quick else [0.0, 0.1, 0.2, 0.3, 0.4]
     plan = SetPlan("E", "Set E: width of the grain-size distribution (10,000 spheres)", quick)
-    until = {"strain": 0.06, "steps": 400000} if quick else {"porosity": 0.20}
+    until = {"porosity": 0.25, "steps": QUICK_STEPS} if quick else {"porosity": 0.20}
     for cv in cvs:
         radius = ({"distribution": "constant", "value": 1.0} if cv == 0 else
                   {"distribution": "gaussian", "mean": 1.0, "cv": cv, "clip": 2.0})
