@@ -29,22 +29,25 @@ from ipsdem.config import parse_config
 from ipsdem.experiments.presets import Making, _making, set_a
 
 HERE = Path(__file__).resolve().parent
-#: name -> (procedure, max cycles, solid fraction of the random insertion)
+#: name -> (procedure, max cycles, solid fraction of the random insertion, contact point)
 VARIANTS = {
-    "damped": (Making(damping=0.1), 10, 0.3),
-    "undamped": (Making(damping=0.0), 10, 0.3),
-    "damped_prep_mu0.01": (Making(damping=0.1, friction=0.01), 10, 0.3),
-    "undamped_prep_mu0.01": (Making(damping=0.0, friction=0.01), 10, 0.3),
-    "undamped_prep_mu0.1": (Making(damping=0.0, friction=0.1), 10, 0.3),
-    "undamped_prep_mu0.3": (Making(damping=0.0, friction=0.3), 10, 0.3),
-    "undamped_insert0.1": (Making(damping=0.0), 10, 0.1),
-    "undamped_20cycles": (Making(damping=0.0), 20, 0.3),
+    "damped": (Making(damping=0.1), 10, 0.3, "plane"),
+    "undamped": (Making(damping=0.0), 10, 0.3, "plane"),
+    "damped_prep_mu0.01": (Making(damping=0.1, friction=0.01), 10, 0.3, "plane"),
+    "undamped_prep_mu0.01": (Making(damping=0.0, friction=0.01), 10, 0.3, "plane"),
+    "undamped_prep_mu0.1": (Making(damping=0.0, friction=0.1), 10, 0.3, "plane"),
+    "undamped_prep_mu0.3": (Making(damping=0.0, friction=0.3), 10, 0.3, "plane"),
+    "undamped_insert0.1": (Making(damping=0.0), 10, 0.1, "plane"),
+    "undamped_20cycles": (Making(damping=0.0), 20, 0.3, "plane"),
+    "undamped_radius": (Making(damping=0.0), 10, 0.3, "radius"),
 }
 
 
-def config(count: int, seed: int, how: Making, cycles: int, solid_fraction: float) -> dict:
+def config(count: int, seed: int, how: Making, cycles: int, solid_fraction: float,
+           contact_point: str) -> dict:
     """Set A's making with ``count`` spheres (the cylinder's radius as sqrt(count))."""
     cfg = set_a(False).runs[0].config
+    cfg["material"]["contact_point"] = contact_point
     cfg["sample"]["count"] = count
     cfg["sample"]["solid_fraction"] = solid_fraction
     cfg["domain"]["radius"] = 34.127 * math.sqrt(count / 20000)
@@ -84,10 +87,9 @@ def main() -> None:
     names = args.variants.split(",")
     cases = []
     for name in names:
-        how, cycles, fraction = VARIANTS[name]
         for seed in range(1, args.seeds + 1):
             case = f"{name}_n{args.count}_seed{seed}"
-            cases.append((case, parse_config(config(args.count, seed, how, cycles, fraction))))
+            cases.append((case, parse_config(config(args.count, seed, *VARIANTS[name]))))
     args.dir.mkdir(parents=True, exist_ok=True)
     seconds = {}
     for res in run_sweep(cases, args.dir, workers=args.workers, progress=False):

@@ -46,7 +46,9 @@ vec = st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).map(np.array)
 
 
 @settings(max_examples=200, deadline=None)
-@given(direction=vec, overlap=st.floats(1e-6, 0.05), ri=st.floats(0.5, 2.0),
+# the overlap at least 20 times what three steps move the spheres apart (3 x 0.1 dt |u|),
+# so that the pair stays in contact
+@given(direction=vec, overlap=st.floats(1e-4, 0.05), ri=st.floats(0.5, 2.0),
        rj=st.floats(0.5, 2.0), u=vec, wi=vec, wj=vec, shear=vec,
        mu=st.sampled_from([0.0, 0.01, 0.6]))
 def test_radius_contact_point_is_lammps_gran_hooke_history(direction, overlap, ri, rj, u, wi,

@@ -54,7 +54,7 @@ def snapshot_data(rng, n, radii, porosity, scale=1.0, spread=0.5, nc=None):
 
 
 def write_run(path, tstar, phi, *, stress, r_min=1.0, z=Z, omega=None, snapshots=(),
-              real=None, n_pre=20):
+              real=None, n_pre=20, config=""):
     """A results file: a dry phase (z_model = 0), then pressure solution with the given series.
 
     Model time ``t = t* r_min^3 / (Z sigma)`` (fixed Z); ``real`` = (z_real, r_real) adds
@@ -81,7 +81,7 @@ def write_run(path, tstar, phi, *, stress, r_min=1.0, z=Z, omega=None, snapshots
         z_real, r_real = real
         series["time_real"] = np.concatenate(
             [np.zeros(n_pre), t * (z / r_min**3) / (z_real / r_real**3)])
-    with ResultsWriter(path, "", ["load", "creep"], columns) as w:
+    with ResultsWriter(path, config, ["load", "creep"], columns) as w:
         # the whole series at once into the writer's datasets (as ResultsWriter.rebuild does)
         for name, arr in series.items():
             ds = w.h5["timeseries"][name]
@@ -102,17 +102,17 @@ def write_manifest(set_dir, key, runs, real=None, quick=True):
 
 
 # ------------------------------------------------------------------ synthetic sets
-def make_set_b(root, n=1.0, x_end=2.5, friction_factor=3.0):
+def make_set_b(root, n=1.0, x_end=2.5, friction_factor=3.0, config=""):
     """rate/Z ~ stress^n at both frictions, mu = 0.6 slower by ``friction_factor``."""
     d = root / "B"
-    d.mkdir()
+    d.mkdir(parents=True)
     runs = []
     for mu in (0.01, 0.6):
         for s in (1e5, 3.2e5, 1e6):
             k = (s / 1e6) ** (n - 1) / (friction_factor if mu == 0.6 else 1.0)
             name = f"B_stress={s:g}_friction={mu}"
             tstar, phi = relaxation_series(k, x_end, n=1200 + int(s / 1e4))
-            write_run(d / f"{name}.h5", tstar, phi, stress=s, r_min=0.5)
+            write_run(d / f"{name}.h5", tstar, phi, stress=s, r_min=0.5, config=config)
             runs.append((name, {"stress": s, "friction": mu, "radius": 0.5, "count": 400}))
     return write_manifest(d, "B", runs)
 
@@ -131,40 +131,49 @@ def make_set_c(root, m=-3.0):
     return write_manifest(d, "C", runs)
 
 
-def make_set_d(root, drop=0.5):
-    """log10 rate(0.01) - log10 rate(1.0) = drop at every porosity."""
+def make_set_d(root, drop=0.5, drops=None):
+    """log10 rate(0.01) - log10 rate(1.0) = drop at every porosity; with ``drops``, one
+    sample (seed) a drop, named as the quick preset names them."""
     d = root / "D"
     d.mkdir()
-    runs = [("D_sample", {"friction": 0.01, "role": "sample", "count": 400})]
-    with ResultsWriter(d / "D_sample.h5", "", ["settle"], COLUMNS) as w:  # no pressure solution
-        for k in range(5):
-            w.append({name: 0.0 for name in COLUMNS} | {"time": k, "porosity": 0.42 - k * 1e-3,
-                                                        "step": 10 * k})
-    for mu in (0.01, 0.1, 1.0):
-        k = 10 ** (-drop * math.log10(mu / 0.01) / 2)
-        tstar, phi = relaxation_series(k)
-        write_run(d / f"D_friction={mu}.h5", tstar, phi, stress=1e6)
-        runs.append((f"D_friction={mu}", {"friction": mu, "stress": 1e6}))
+    runs = []
+    for seed, dr in enumerate(drops or [drop], start=1):
+        tag = f"_seed={seed}" if drops else ""
+        seeded = {"seed": seed} if drops else {}
+        runs.append((f"D_sample{tag}", {"friction": 0.01, "role": "sample", "count": 400,
+                                         **seeded}))
+        with ResultsWriter(d / f"D_sample{tag}.h5", "", ["settle"], COLUMNS) as w:  # dry
+            for k in range(5):
+                w.append({name: 0.0 for name in COLUMNS} | {"time": k, "step": 10 * k,
+                                                            "porosity": 0.42 - k * 1e-3})
+        for mu in (0.01, 0.1, 1.0):
+            k = 10 ** (-dr * math.log10(mu / 0.01) / 2)
+            tstar, phi = relaxation_series(k)
+            write_run(d / f"D_friction={mu}{tag}.h5", tstar, phi, stress=1e6)
+            runs.append((f"D_friction={mu}{tag}", {"friction": mu, "stress": 1e6, **seeded}))
     return write_manifest(d, "D", runs)
 
 
-def e_rate(phi, cv):
-    """Mean-radius rate* of size distribution cv: all cross at 32 %."""
-    return 0.5 * (phi - 0.2) ** 2 * np.exp(20.0 * cv * (phi - 0.32))
+def e_rate(phi, cv, cross=0.32):
+    """Mean-radius rate* of size distribution cv: all cross at ``cross`` (32 %)."""
+    return 0.5 * (phi - 0.2) ** 2 * np.exp(20.0 * cv * (phi - cross))
 
 
-def make_set_e(root, rng, reach=0.22):
+def make_set_e(root, rng, reach=0.22, crosses=None):
+    """With ``crosses``, one sample (seed) a rate crossover, named as the quick preset
+    names them."""
     d = root / "E"
     d.mkdir()
     runs = []
-    for cv in (0.0, 0.2, 0.4):
+    for (seed, cross), cv in ((sc, cv) for sc in enumerate(crosses or [0.32], start=1)
+                              for cv in (0.0, 0.2, 0.4)):
         n = 300
         radii = np.clip(rng.normal(1.0, cv, n), 1 - 2 * cv, 1 + 2 * cv) if cv else np.ones(n)
         r_min, r_mean = radii.min(), radii.mean()
         # integrate dt*_mean = de / rate over a fine porosity grid (e = strain at phi0)
         fine = np.linspace(PHI0, reach, 20001)
         e = strain_from_porosity(fine, PHI0)
-        dt = np.diff(e) / (0.5 * (e_rate(fine[1:], cv) + e_rate(fine[:-1], cv)))
+        dt = np.diff(e) / (0.5 * (e_rate(fine[1:], cv, cross) + e_rate(fine[:-1], cv, cross)))
         t_mean = np.concatenate([[0.0], np.cumsum(dt)])
         # written rate* uses r_min: rate* = rate*_mean (r_min / r_mean)^3
         tstar = t_mean * (r_mean / r_min) ** 3
@@ -172,10 +181,11 @@ def make_set_e(root, rng, reach=0.22):
         omega = 1e6 * (fine[pick] - 0.15) * np.exp(15.0 * cv * (fine[pick] - 0.27))
         snaps = [snapshot_data(rng, n, radii, p, scale=s, spread=w)
                  for p, s, w in ((0.35, 1.0, 0.8), (0.30, 0.7, 0.5), (0.25, 0.5, 0.3))]
-        name = f"E_cv={cv:g}"
+        name = f"E_cv={cv:g}" + (f"_seed={seed}" if crosses else "")
         write_run(d / f"{name}.h5", tstar[pick], fine[pick], stress=5e6, r_min=r_min,
                   omega=omega, snapshots=snaps)
-        runs.append((name, {"cv": cv, "stress": 5e6, "friction": 0.6}))
+        runs.append((name, {"cv": cv, "stress": 5e6, "friction": 0.6,
+                            **({"seed": seed} if crosses else {})}))
     return write_manifest(d, "E", runs)
 
 
@@ -261,6 +271,40 @@ def test_set_e_crossovers_and_stress_distributions(sets):
         assert got[f"pdf_mean_ratio_cv={cv}"]["value"] < 1
         assert got[f"pdf_width_ratio_cv={cv}"]["value"] < 1
         assert "20 %" in s["details"]["stress_pdf"][cv]["note"]  # no snapshot at 20 %
+
+
+def test_set_d_with_several_samples_gives_their_mean_and_standard_error(tmp_path):
+    """Three samples with drops 0.4, 0.5, 0.6: mean 0.5, standard error 0.1 / sqrt(3)."""
+    got = numbers(summarize(make_set_d(tmp_path, drops=[0.4, 0.5, 0.6]), write=False))
+    for p in (0.34, 0.28):
+        n = got[f"log10_drop_{p:.2f}"]
+        assert n["value"] == pytest.approx(0.5, abs=3e-3)
+        assert n["stderr"] == pytest.approx(0.1 / math.sqrt(3), rel=2e-2)
+        assert "mean of 3 of 3 samples" in n["note"]
+
+
+def test_set_e_with_several_samples_pairs_each_with_its_own_narrow_run(tmp_path):
+    """Two samples crossing at 31 and 33 %: each wide run is compared with the narrow run
+    of its own sample (mean 32 %, standard error 1 %)."""
+    s = summarize(make_set_e(tmp_path, np.random.default_rng(3), crosses=[0.31, 0.33]),
+                  write=False)
+    got = numbers(s)
+    n = got["rate_crossover"]
+    assert n["value"] == pytest.approx(0.32, abs=2e-3)
+    assert n["stderr"] == pytest.approx(0.01, rel=0.15)
+    assert got["omega_crossover"]["value"] == pytest.approx(0.27, abs=3e-3)
+    assert got["crossover_shift"]["value"] == pytest.approx(0.05, abs=4e-3)
+    assert got["crossover_shift"]["stderr"] == pytest.approx(0.01, rel=0.2)
+
+
+def test_a_quick_run_at_its_own_end_porosity_is_not_reported_as_stopped_early(tmp_path):
+    """A run that reached the porosity its config asked for is not 'stopped early'."""
+    short = make_set_b(tmp_path / "short", x_end=0.9)  # down to ~33 %: above the paper's 30 %
+    assert any(": B_stress" in x for x in summarize(short, write=False)["notes"])
+    asked = '[[phase]]\nname = "creep"\n[phase.until]\nporosity = 0.34\n'
+    quick = make_set_b(tmp_path / "quick", x_end=0.9, config=asked)
+    notes = summarize(quick, write=False)["notes"]
+    assert any("all at their own end porosity" in x for x in notes)
 
 
 def test_set_a_real_rates_and_the_simple_cubic_reference(sets):

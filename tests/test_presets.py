@@ -33,7 +33,8 @@ def test_configs_only_writes_valid_configs(tmp_path, key, quick):
 
 def test_quick_presets_run_to_the_papers_porosities():
     """The quick sets end where the paper reads its numbers (B, C 30 %, D 28 %, E 25 %,
-    A 30 %), with a step limit so that every run ends; B and C run two samples."""
+    A 30 %), with a step limit so that every run ends; B, C and E run two samples, D
+    three, each friction of D from its own sample."""
     goals = {"A": 0.30, "B": 0.30, "C": 0.30, "D": 0.28, "E": 0.25}
     for key, goal in goals.items():
         p = plan(key, quick=True)
@@ -41,10 +42,15 @@ def test_quick_presets_run_to_the_papers_porosities():
         for r in creeps:
             until = r.config["phase"][-1]["until"]
             assert until["porosity"] == goal and until["steps"] > 0, r.name
-        if key in "BC":
-            seeds = {r.params["seed"] for r in creeps}
-            assert seeds == {1, 2}
-            assert len({r.config["run"]["seed"] for r in creeps}) == 2
+        if key in "BCDE":
+            n = 3 if key == "D" else 2
+            assert {r.params["seed"] for r in creeps} == set(range(1, n + 1))
+            assert len({r.config["run"]["seed"] for r in p.runs}) == n
+            assert len({r.name for r in p.runs}) == len(p.runs)
+        if key == "D":  # each sample's frictions start from that sample
+            for r in creeps:
+                assert r.depends_on == f"D_sample_seed={r.params['seed']}"
+                assert r.config["sample"]["path"] == f"{r.depends_on}.h5"
 
 
 def test_samples_are_made_without_damping_after_settling():
@@ -54,6 +60,14 @@ def test_samples_are_made_without_damping_after_settling():
             for ph in r.config["phase"]:
                 if ph["kind"] in ("cycle", "load"):
                     assert ph["damping"] == 0.0, (key, r.name, ph["name"])
+
+
+def test_presets_put_the_contact_point_where_the_papers_code_did():
+    """The paper ran granular LAMMPS: the tangential force acts at each sphere's radius."""
+    for key in "ABCDE":
+        for quick in (False, True):
+            for r in plan(key, quick).runs:
+                assert r.config["material"]["contact_point"] == "radius", (key, r.name)
 
 
 def test_presets_follow_the_paper():

@@ -10,8 +10,9 @@ Creep uses the adaptive (quasi-static) Z of :mod:`ipsdem.scaling`, starting
 from the paper's model Z; results are compared in dimensionless units, which
 do not depend on Z.  ``quick`` gives the same set smaller: fewer spheres,
 fewer runs, but the paper's end conditions (B and C to 30 %, D to 28 %, E to 25 %,
-A to 30 %), so that its numbers are read where the paper reads them; B and C run two
-samples (seeds) of each setting, so that the exponents carry the samples' scatter.
+A to 30 %), so that its numbers are read where the paper reads them; B, C and E run two
+samples (seeds) of each setting and D three, so that their numbers carry the samples'
+scatter.
 """
 
 from __future__ import annotations
@@ -22,6 +23,10 @@ from dataclasses import dataclass, field
 
 K = 2.65e9  # N/m, every set (paper Table 2)
 DENSITY = 2100.0  # kg/m^3
+#: the paper ran granular LAMMPS, whose tangential force acts at each sphere's radius
+#: (``[material] contact_point = "radius"``); on set D it changes the friction effect at
+#: 28 % by 0.07 in log10 rate (studies/README.md)
+CONTACT_POINT = "radius"
 HALITE_40C = {"material": "halite", "temperature": 313.15}
 
 
@@ -89,8 +94,10 @@ def _making(stress: float, cycles: int | None, settle_steps: int,
 QUICK_STEPS = 4_000_000
 
 
-def _seeds(quick: bool) -> tuple[int, ...]:
-    return (1, 2) if quick else (1,)
+def _seeds(quick: bool, count: int = 2) -> tuple[int, ...]:
+    """The samples of each setting: ``count`` in a quick set (its numbers carry their
+    scatter), one at full size (the paper's)."""
+    return tuple(range(1, count + 1)) if quick else (1,)
 
 
 def _tag(seed: int, quick: bool) -> str:
@@ -111,7 +118,8 @@ def _base(count: int, radius: dict, domain: dict, friction: float, wall_friction
     return {
         "sample": {"source": "random", "count": count, "radius": radius, "solid_fraction": 0.3},
         "domain": {**domain, "bottom": 0.0},
-        "material": {"density": DENSITY, "normal_stiffness": K, "friction": friction},
+        "material": {"density": DENSITY, "normal_stiffness": K, "friction": friction,
+                     "contact_point": CONTACT_POINT},
         "walls": {"stiffness": K, "friction": wall_friction},
         "pressure_solution": ps,
         "output": {"sample_every": 500, "snapshot_porosity": 0.005, "checkpoint_minutes": 10.0},
@@ -182,25 +190,29 @@ def set_d(quick: bool) -> SetPlan:
     count = 400 if quick else 4500
     frictions = [0.01, 0.1, 0.3, 1.0] if quick else [0.01, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 1.0]
     plan = SetPlan("D", "Set D: effect of friction (one sample, eight frictions)", quick)
-    sample = _base(count, {"distribution": "constant", "value": 1.0},
-                   _periodic(count, 2.0, 4500), 0.01, 0.0, 1e-13, 1)
-    sample["phase"] = _making(1e6, 5, 300000)
-    plan.runs.append(RunSpec("D_sample", sample, {"friction": 0.01, "role": "sample",
-                                                  "count": count}))
     # the paper ran 1,000 model seconds (t* = 1e-4 at its Z = 1e-13, 1 MPa and r = 1) and
     # read the rates at 34 % and 28 %: here each friction runs on to 28 %
     until = {"porosity": 0.28, "steps": QUICK_STEPS} if quick else {"porosity": 0.28}
-    for mu in frictions:
-        cfg = {k: copy.deepcopy(v) for k, v in sample.items() if k != "phase"}
-        cfg["sample"] = {"source": "checkpoint", "path": "D_sample.h5"}
-        cfg["domain"] = {"lateral": "periodic"}
-        cfg["material"]["friction"] = mu
-        cfg["phase"] = [{"name": "load", "kind": "load", "stress": 1e6,
-                         "damping": MAKING.damping, "until": {"settled": 1e-5, "steps": 100000}},
-                        _creep(1e6, until)]
-        plan.runs.append(RunSpec(f"D_friction={mu}", cfg, {"friction": mu, "stress": 1e6,
-                                                           "count": count},
-                                 depends_on="D_sample"))
+    for seed in _seeds(quick, 3):
+        tag = _tag(seed, quick)
+        sample = _base(count, {"distribution": "constant", "value": 1.0},
+                       _periodic(count, 2.0, 4500), 0.01, 0.0, 1e-13, seed)
+        sample["phase"] = _making(1e6, 5, 300000)
+        plan.runs.append(RunSpec(f"D_sample{tag}", sample,
+                                 {"friction": 0.01, "role": "sample", "count": count,
+                                  "seed": seed}))
+        for mu in frictions:
+            cfg = {k: copy.deepcopy(v) for k, v in sample.items() if k != "phase"}
+            cfg["sample"] = {"source": "checkpoint", "path": f"D_sample{tag}.h5"}
+            cfg["domain"] = {"lateral": "periodic"}
+            cfg["material"]["friction"] = mu
+            cfg["phase"] = [{"name": "load", "kind": "load", "stress": 1e6,
+                             "damping": MAKING.damping,
+                             "until": {"settled": 1e-5, "steps": 100000}},
+                            _creep(1e6, until)]
+            plan.runs.append(RunSpec(f"D_friction={mu}{tag}", cfg,
+                                     {"friction": mu, "stress": 1e6, "count": count,
+                                      "seed": seed}, depends_on=f"D_sample{tag}"))
     return plan
 
 
@@ -213,11 +225,14 @@ def set_e(quick: bool) -> SetPlan:
     for cv in cvs:
         radius = ({"distribution": "constant", "value": 1.0} if cv == 0 else
                   {"distribution": "gaussian", "mean": 1.0, "cv": cv, "clip": 2.0})
-        # the box holds the same volume of solid whatever the spread
-        cfg = _base(count, radius, _periodic(count, 2.0, 10000, 15.0), 0.6, 0.0, 1e-13, 1)
-        cfg["phase"] = _making(5e6, None, 300000) + [_creep(5e6, until)]
-        plan.runs.append(RunSpec(f"E_cv={_fmt(cv)}", cfg, {"cv": cv, "stress": 5e6,
-                                                          "friction": 0.6, "count": count}))
+        for seed in _seeds(quick):
+            # the box holds the same volume of solid whatever the spread
+            cfg = _base(count, radius, _periodic(count, 2.0, 10000, 15.0), 0.6, 0.0, 1e-13,
+                        seed)
+            cfg["phase"] = _making(5e6, None, 300000) + [_creep(5e6, until)]
+            plan.runs.append(RunSpec(f"E_cv={_fmt(cv)}{_tag(seed, quick)}", cfg,
+                                     {"cv": cv, "stress": 5e6, "friction": 0.6,
+                                      "count": count, "seed": seed}))
     return plan
 
 

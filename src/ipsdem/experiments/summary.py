@@ -132,6 +132,23 @@ class RunData:
     def usable(self) -> bool:
         return self.curve is not None
 
+    @property
+    def goal_porosity(self) -> float:
+        """The porosity the run's last phase was to stop at (NaN: none, or unknown)."""
+        if self.results is None or not self.results.config:
+            return math.nan
+        try:
+            phases = tomllib.loads(self.results.config).get("phase", [])
+        except tomllib.TOMLDecodeError:
+            return math.nan
+        until = (phases[-1].get("until") or {}) if phases else {}
+        return float(until.get("porosity", math.nan))
+
+    @property
+    def reached_goal(self) -> bool:
+        """The run got down to its own end porosity."""
+        return self.min_porosity <= self.goal_porosity + 1e-3
+
     def param(self, key: str, default=None):
         value = self.params.get(key, default)
         return default if value is None else value
@@ -362,6 +379,39 @@ def _fmt(x) -> str:
     return f"{x:g}" if isinstance(x, (int, float)) else str(x)
 
 
+def _seed(run: RunData):
+    """The run's sample (its seed; 1 where the set has one sample)."""
+    return run.param("seed", 1)
+
+
+def _over_samples(each: list[dict], label: str, note: str = "") -> dict:
+    """One number from the same number of several samples: their mean and its standard
+    error (std / sqrt(n), ddof 1), over the samples where it could be computed.
+
+    ``each``: :func:`number` dicts of one key, one a sample; the notes of a single sample
+    are kept, several samples' values are listed.
+    """
+    first = each[0]
+    values = np.array([d["value"] for d in each], dtype=float)
+    ok = np.isfinite(values)
+    notes = [note] if note else []
+    if len(each) == 1:
+        notes += [first["note"]] if first["note"] else []
+        value, stderr = float(values[0]), None
+    else:
+        value = float(values[ok].mean()) if ok.any() else math.nan
+        stderr = float(values[ok].std(ddof=1) / math.sqrt(ok.sum())) if ok.sum() >= 2 else None
+        scale = 100.0 if first["unit"] == "porosity" else 1.0
+        notes.append(f"mean of {ok.sum()} of {len(each)} samples ("
+                     + ", ".join("-" if not math.isfinite(v) else f"{scale * v:.3g}"
+                                 for v in values) + ")")
+        notes += [f"sample {k + 1}: {d['note']}" for k, d in enumerate(each)
+                  if not math.isfinite(d["value"]) and d["note"]]
+    return number(first["key"], label, value, first["paper"], unit=first["unit"],
+                  stderr=stderr, porosity=first["porosity"],
+                  paper_porosity=first["paper_porosity"], note="; ".join(notes))
+
+
 # ------------------------------------------------------------------ set A
 def real_rates(data: SetData, run: RunData, porosities=None) -> dict:
     """Set A in real units: ``{estimate: (porosity, rate [1/s])}`` for low, mean, high Z_d.
@@ -551,18 +601,26 @@ def _summary_d(data: SetData):
                               note="fewer than two frictions with a rate curve"))
         return out, details
     mus = list(by_mu)
-    lo_run, hi_run = by_mu[mus[0]][0], by_mu[mus[-1]][0]
     ends = f"friction {_fmt(mus[0])} to {_fmt(mus[-1])}"
     end_note = ("" if (mus[0], mus[-1]) == paper["frictions"] else
                 f"the paper compares 0.01 with 1.0; here {_fmt(mus[0])} with {_fmt(mus[-1])}")
+    # one drop per sample (seed) that has both end frictions
+    his = {_seed(r): r for r in by_mu[mus[-1]]}
+    pairs = [(lo, his[_seed(lo)]) for lo in by_mu[mus[0]] if _seed(lo) in his]
     for p_target, v in paper["log10_drop"].items():
-        p, note = pick_porosity(p_target, [lo_run, hi_run], f"the runs at {ends}")
-        drop = (float(np.log10(lo_run.rate_star(p)) - np.log10(hi_run.rate_star(p)))
-                if math.isfinite(p) else math.nan)
-        out.append(number(f"log10_drop_{p_target:.2f}",
-                          f"log10 rate({_fmt(mus[0])}) - log10 rate({_fmt(mus[-1])})", drop,
-                          v, porosity=p, paper_porosity=p_target,
-                          note="; ".join(s for s in (note, end_note) if s)))
+        each = []
+        for lo_run, hi_run in pairs:
+            p, note = pick_porosity(p_target, [lo_run, hi_run], f"the runs at {ends}")
+            drop = (float(np.log10(lo_run.rate_star(p)) - np.log10(hi_run.rate_star(p)))
+                    if math.isfinite(p) else math.nan)
+            each.append(number(f"log10_drop_{p_target:.2f}", "", drop, v, porosity=p,
+                               paper_porosity=p_target, note=note))
+        if not each:
+            each = [number(f"log10_drop_{p_target:.2f}", "", math.nan, v,
+                           paper_porosity=p_target,
+                           note="no sample has both end frictions")]
+        out.append(_over_samples(each, f"log10 rate({_fmt(mus[0])}) - log10 rate("
+                                 f"{_fmt(mus[-1])})", note=end_note))
     # rate against friction at every porosity of the paper's figure
     phi = np.asarray(FRICTION_POROSITIES)
     rates = {f"{m:g}": [float(x) for x in np.atleast_1d(by_mu[m][0].rate_star(phi))]
@@ -712,22 +770,28 @@ def _summary_e(data: SetData):
                           paper["omega_crossover"], note="fewer than two size distributions"))
         return out, details
     cvs = list(by_cv)
-    narrow = by_cv[cvs[0]][0]
+    narrowest = by_cv[cvs[0]]
+
+    def narrow_of(run):
+        """The narrowest distribution's run of the same sample (seed), else its first."""
+        same = [r for r in narrowest if _seed(r) == _seed(run)]
+        return (same or narrowest)[0]
+
+    def rate_pair(run):
+        return run.curve.porosity, run.rate_star_mean(run.curve.porosity)
 
     def rate_cross(run):
-        a_phi, a = run.curve.porosity, run.rate_star_mean(run.curve.porosity)
-        b_phi, b = narrow.curve.porosity, narrow.rate_star_mean(narrow.curve.porosity)
-        return _crossover(a_phi, a, b_phi, b)
+        return _crossover(*rate_pair(run), *rate_pair(narrow_of(run)))
 
     def omega_cross(run):
-        return _crossover(*omega_curve(run), *omega_curve(narrow))
+        return _crossover(*omega_curve(run), *omega_curve(narrow_of(run)))
 
     def who_first(run, span, f):
         lo, hi = span
         if not math.isfinite(hi):
             return ""
         pa, a = f(run)
-        pb, b = f(narrow)
+        pb, b = f(narrow_of(run))
         ra = interp_log_rate(pa, a, hi - RATE_STEP / 2)
         rb = interp_log_rate(pb, b, hi - RATE_STEP / 2)
         if not (math.isfinite(ra) and math.isfinite(rb)):
@@ -735,26 +799,24 @@ def _summary_e(data: SetData):
         return (f"cv {_fmt(run.param('cv'))} {'faster' if ra > rb else 'slower'} "
                 f"than cv {_fmt(cvs[0])}")
 
-    def rate_pair(run):
-        return run.curve.porosity, run.rate_star_mean(run.curve.porosity)
-
-    wide = by_cv[cvs[-1]][0]
-    c_rate, span_rate = rate_cross(wide)
-    out.append(_crossing_number("rate_crossover",
-                                f"crossover porosity of the rate, cv {_fmt(cvs[-1])} vs "
-                                f"{_fmt(cvs[0])}", c_rate, span_rate, paper["rate_crossover"],
-                                who_first(wide, span_rate, rate_pair),
-                                note="the paper: about 32 %"))
-    c_om, span_om = omega_cross(wide)
-    out.append(_crossing_number("omega_crossover",
-                                f"crossover porosity of omega, cv {_fmt(cvs[-1])} vs "
-                                f"{_fmt(cvs[0])}", c_om, span_om, paper["omega_crossover"],
-                                who_first(wide, span_om, omega_curve),
-                                note="the paper: about 5 % below the rate's, i.e. about 27 %"))
-    shift = (out[-2]["value"] - out[-1]["value"])
-    out.append(number("crossover_shift", "rate crossover minus omega crossover", shift,
-                      paper["crossover_shift"], unit="porosity",
-                      note="" if math.isfinite(shift) else "a crossover is missing"))
+    # one crossing per sample (seed) of the widest distribution against the narrowest
+    wides = by_cv[cvs[-1]]
+    vs = f"cv {_fmt(cvs[-1])} vs {_fmt(cvs[0])}"
+    rate_each = [_crossing_number("rate_crossover", "", *rate_cross(w), paper["rate_crossover"],
+                                  who_first(w, rate_cross(w)[1], rate_pair)) for w in wides]
+    out.append(_over_samples(rate_each, f"crossover porosity of the rate, {vs}",
+                             note="the paper: about 32 %"))
+    omega_each = [_crossing_number("omega_crossover", "", *omega_cross(w),
+                                   paper["omega_crossover"],
+                                   who_first(w, omega_cross(w)[1], omega_curve)) for w in wides]
+    out.append(_over_samples(omega_each, f"crossover porosity of omega, {vs}",
+                             note="the paper: about 5 % below the rate's, i.e. about 27 %"))
+    shifts = [number("crossover_shift", "", a["value"] - b["value"], paper["crossover_shift"],
+                     unit="porosity",
+                     note="" if math.isfinite(a["value"] - b["value"])
+                     else "a crossover is missing")
+              for a, b in zip(rate_each, omega_each)]
+    out.append(_over_samples(shifts, "rate crossover minus omega crossover"))
     details["crossings"] = {"rate": {}, "omega": {}}
     for cv in cvs[1:-1]:
         run = by_cv[cv][0]
@@ -856,10 +918,14 @@ def summarize(set_dir, *, data: SetData | None = None, write: bool = True) -> di
     target = PAPER.get(data.set, {}).get("final_porosity")
     if target is not None:
         short = [r.name for r in data.usable if r.min_porosity > target + 1e-3]
+        # a run that got to its own end porosity (a quick set's) stopped where it was asked
+        early = [name for name in short
+                 if not next(r for r in data.usable if r.name == name).reached_goal]
         if short:
             data.notes.append(f"{len(short)} of {len(data.usable)} runs stopped above the "
-                              f"paper's final porosity of {100 * target:.0f} %: "
-                              + ", ".join(short))
+                              f"paper's final porosity of {100 * target:.0f} %"
+                              + (": " + ", ".join(early) if early else
+                                 " (all at their own end porosity)"))
     summary = {
         "set": data.set, "title": data.title, "quick": data.quick,
         "set_dir": str(data.set_dir), "ipsdem_version": __version__,
