@@ -91,6 +91,27 @@ def test_presets_follow_the_paper():
     assert a["material"]["friction"] == 0.6 and a["walls"]["friction"] == 0.1
 
 
+def test_full_size_sets_run_two_samples_of_b_and_of_es_ends_and_keep_small_files():
+    """Issue's record: B two samples a setting, E two of cv 0 and 0.4 (one of the others);
+    the files keep the time series and only the snapshots the analysis reads."""
+    b = plan("B")
+    assert len(b.runs) == 20 and {r.params["seed"] for r in b.runs} == {1, 2}
+    assert len({r.name for r in b.runs}) == 20
+    e = plan("E")
+    per_cv = {cv: sorted(r.params["seed"] for r in e.runs if r.params["cv"] == cv)
+              for cv in (0.0, 0.1, 0.2, 0.3, 0.4)}
+    assert per_cv == {0.0: [1, 2], 0.1: [1], 0.2: [1], 0.3: [1], 0.4: [1, 2]}
+    for key in "BCDE":
+        for r in plan(key).runs:
+            out = r.config["output"]
+            assert out["phase_end_snapshots"] is False, r.name
+            assert out.get("snapshot_porosity") == (0.05 if key == "E" else None), r.name
+    assert plan("A").runs[0].config["output"]["phase_end_snapshots"] is True
+    for key in "ABCDE":  # the quick sets keep every snapshot, for the figures of a run
+        for r in plan(key, quick=True).runs:
+            assert r.config["output"]["snapshot_porosity"] == 0.005
+
+
 def shrink(p, count):
     """The quick plan with fewer spheres, one sample of each setting and a short creep."""
     p.runs = [run for run in p.runs if run.params.get("seed", 1) == 1]

@@ -8,6 +8,8 @@ import ipsdem
 from ipsdem.cli import example_text, main
 from ipsdem.config import loads_config
 from ipsdem.io.results import SNAPSHOT_CONTACTS, SNAPSHOT_PARTICLES, TIMESERIES, ResultsError
+from ipsdem.simulation import Simulation
+from ipsdem.validation import ConfigError
 
 from conftest import lattice_config
 
@@ -51,6 +53,28 @@ def test_run_writes_complete_results(small_config, tmp_path):
     assert last["position"].shape == (36, 3) and last["normal_force"].shape[1] == 3
     assert last["porosity"] == pytest.approx(res["porosity"][-1])
     assert np.all(last["overlap"] > 0) and np.all(last["contact_area"] > 0)
+
+
+def test_snapshots_only_where_asked_without_phase_end_ones(small_config, tmp_path):
+    """``phase_end_snapshots = false``: the snapshots every 500 steps only, none at the
+    phase ends (nor with nothing asked for); the time series are unchanged."""
+    text = small_config.read_text()
+    runs = {}
+    for name, output in (("ends", "snapshot_every = 500"),
+                         ("steps", "snapshot_every = 500\nphase_end_snapshots = false"),
+                         ("none", "phase_end_snapshots = false")):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(text.replace("snapshot_every = 500", output))
+        Simulation(loads_config(path.read_text())).run(tmp_path / f"{name}.h5", progress=False)
+        runs[name] = ipsdem.read_results(tmp_path / f"{name}.h5")
+    ends, steps, none = runs["ends"], runs["steps"], runs["none"]
+    assert none.snapshots == []
+    assert [s["step"] for s in steps.snapshots] == [
+        s["step"] for s in ends.snapshots if s["step"] % 500 == 0]
+    assert len(steps.snapshots) < len(ends.snapshots)
+    np.testing.assert_array_equal(none["porosity"], ends["porosity"])
+    with pytest.raises(ConfigError, match="phase_end_snapshots"):
+        loads_config(text.replace("snapshot_every = 500", 'phase_end_snapshots = "no"'))
 
 
 def test_bad_config_fails_before_work(tmp_path):

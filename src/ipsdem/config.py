@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import tomli_w
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, StrictBool, ValidationError, model_validator
 
 from ipsdem.distributions import DISTRIBUTION_NAMES, RadiusDistribution
 from ipsdem.validation import ConfigError, Fraction, NonNegFloat, PositiveFloat, _Model
@@ -311,8 +311,9 @@ class Phase(_Model):
 
 class Output(_Model):
     sample_every: Annotated[int, Field(ge=1)] = 200
-    snapshot_every: Annotated[int, Field(ge=0)] = 0  # steps; 0: at phase ends only
+    snapshot_every: Annotated[int, Field(ge=0)] = 0  # steps; 0: none by the step count
     snapshot_porosity: Annotated[float, Field(gt=0.0, lt=1.0)] | None = None
+    phase_end_snapshots: StrictBool = True  # a snapshot at the end of every phase
     checkpoint_every: Annotated[int, Field(ge=0)] = 0  # steps; 0: phase ends only
     checkpoint_minutes: Annotated[float, Field(ge=0.0)] = 10.0  # 0: never by the clock
 

@@ -491,7 +491,8 @@ class Simulation:
         if writer is not None:
             if st.step % out.sample_every != 0:
                 writer.append(self.record(k))
-            self.snapshot(writer, k)
+            if out.phase_end_snapshots:
+                self.snapshot(writer, k)
         pr.phase += 1
         pr.started = False
         self.checkpoint()

@@ -94,14 +94,25 @@ def _making(stress: float, cycles: int | None, settle_steps: int,
 QUICK_STEPS = 4_000_000
 
 
-def _seeds(quick: bool, count: int = 2) -> tuple[int, ...]:
+def _seeds(quick: bool, count: int = 2, full: int = 1) -> tuple[int, ...]:
     """The samples of each setting: ``count`` in a quick set (its numbers carry their
-    scatter), one at full size (the paper's)."""
-    return tuple(range(1, count + 1)) if quick else (1,)
+    scatter), ``full`` at full size."""
+    return tuple(range(1, (count if quick else full) + 1))
 
 
-def _tag(seed: int, quick: bool) -> str:
-    return f"_seed={seed}" if quick else ""
+def _tag(seed: int, tagged: bool) -> str:
+    """A run name's sample suffix, in a set that runs several samples of a setting."""
+    return f"_seed={seed}" if tagged else ""
+
+
+#: what a full-size run keeps (files small enough for a committed record): the time
+#: series always; snapshots only where the set's analysis reads them
+FULL_OUTPUT = {"sample_every": 500, "phase_end_snapshots": False, "checkpoint_minutes": 5.0}
+
+
+def _full_output(cfg: dict, **snapshots) -> dict:
+    cfg["output"] = {**FULL_OUTPUT, **snapshots}
+    return cfg
 
 
 def _creep(stress: float, until: dict) -> dict:
@@ -143,6 +154,8 @@ def set_a(quick: bool) -> SetPlan:
                 {"lateral": "cylinder", "radius": radius}, 0.6, 0.1, 1e-13, 1, real)
     until = {"porosity": 0.30, "steps": QUICK_STEPS} if quick else {"porosity": 0.30}
     cfg["phase"] = _making(1.08e6, 10, 400000) + [_creep(1.08e6, until)]
+    if not quick:  # a snapshot at each phase end: the radii of the sample
+        _full_output(cfg, phase_end_snapshots=True)
     plan = SetPlan("A", "Set A: comparison with wet halite (20,000 spheres, cylinder)", quick,
                    real={"radius": 31.5e-6, "temperature": 313.15, "material": "halite"})
     plan.runs.append(RunSpec("A", cfg, {"stress": 1.08e6, "friction": 0.6, "count": count}))
@@ -157,11 +170,13 @@ def set_b(quick: bool) -> SetPlan:
     until = {"porosity": 0.30, "steps": QUICK_STEPS} if quick else {"porosity": 0.30}
     for mu in (0.01, 0.6):
         for s in stresses:
-            for seed in _seeds(quick):
+            for seed in _seeds(quick, full=2):
                 cfg = _base(count, {"distribution": "constant", "value": 0.5},
                             _periodic(count, 1.0, 4500), mu, 0.0, 1e-13, seed)
                 cfg["phase"] = _making(s, 5, 300000, 0.5) + [_creep(s, until)]
-                plan.runs.append(RunSpec(f"B_stress={_fmt(s)}_friction={mu}{_tag(seed, quick)}",
+                if not quick:
+                    _full_output(cfg)
+                plan.runs.append(RunSpec(f"B_stress={_fmt(s)}_friction={mu}{_tag(seed, True)}",
                                          cfg, {"stress": s, "friction": mu, "radius": 0.5,
                                                "count": count, "seed": seed}))
     return plan
@@ -179,6 +194,8 @@ def set_c(quick: bool) -> SetPlan:
                 cfg = _base(count, {"distribution": "constant", "value": r},
                             _periodic(count, 2 * r, 4500), mu, 0.0, 1e-14, seed)
                 cfg["phase"] = _making(1e6, 5, 300000, r) + [_creep(1e6, until)]
+                if not quick:
+                    _full_output(cfg)
                 plan.runs.append(RunSpec(f"C_radius={_fmt(r)}_friction={mu}{_tag(seed, quick)}",
                                          cfg, {"radius": r, "friction": mu, "stress": 1e6,
                                                "count": count, "seed": seed}))
@@ -198,6 +215,8 @@ def set_d(quick: bool) -> SetPlan:
         sample = _base(count, {"distribution": "constant", "value": 1.0},
                        _periodic(count, 2.0, 4500), 0.01, 0.0, 1e-13, seed)
         sample["phase"] = _making(1e6, 5, 300000)
+        if not quick:
+            _full_output(sample)
         plan.runs.append(RunSpec(f"D_sample{tag}", sample,
                                  {"friction": 0.01, "role": "sample", "count": count,
                                   "seed": seed}))
@@ -225,12 +244,15 @@ def set_e(quick: bool) -> SetPlan:
     for cv in cvs:
         radius = ({"distribution": "constant", "value": 1.0} if cv == 0 else
                   {"distribution": "gaussian", "mean": 1.0, "cv": cv, "clip": 2.0})
-        for seed in _seeds(quick):
+        # two samples of the narrowest and the widest distribution, whose crossover is read
+        for seed in _seeds(quick, full=2 if cv in (cvs[0], cvs[-1]) else 1):
             # the box holds the same volume of solid whatever the spread
             cfg = _base(count, radius, _periodic(count, 2.0, 10000, 15.0), 0.6, 0.0, 1e-13,
                         seed)
             cfg["phase"] = _making(5e6, None, 300000) + [_creep(5e6, until)]
-            plan.runs.append(RunSpec(f"E_cv={_fmt(cv)}{_tag(seed, quick)}", cfg,
+            if not quick:  # the stress distributions are read every 5 % (35 % the reference)
+                _full_output(cfg, snapshot_porosity=0.05)
+            plan.runs.append(RunSpec(f"E_cv={_fmt(cv)}{_tag(seed, True)}", cfg,
                                      {"cv": cv, "stress": 5e6, "friction": 0.6,
                                       "count": count, "seed": seed}))
     return plan

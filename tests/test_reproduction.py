@@ -1,0 +1,50 @@
+"""The committed reproduction record (reproduction/): its results still give its table's
+numbers, and the report builds from it."""
+
+import json
+import math
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+from ipsdem.experiments.summary import summarize
+from ipsdem.report import write_report
+
+ROOT = Path(__file__).resolve().parents[1] / "reproduction"
+TABLE = ROOT / "table.json"
+SETS = json.loads(TABLE.read_text())["sets"] if TABLE.exists() else []
+
+
+@pytest.mark.skipif(not SETS, reason="no finished set in the record yet")
+@pytest.mark.parametrize("entry", SETS, ids=[s["set"] for s in SETS])
+def test_the_record_gives_its_tables_numbers(entry, tmp_path):
+    # a copy: the report writes the summary and figures into the set's folder
+    set_dir = Path(shutil.copytree(ROOT / entry["set"], tmp_path / entry["set"],
+                                   ignore=shutil.ignore_patterns("*.checkpoint.h5")))
+    got = {n["key"]: n for n in summarize(set_dir, write=False)["numbers"]}
+    for n in entry["numbers"]:
+        value = got[n["key"]]["value"]
+        if n["value"] is None:
+            assert not math.isfinite(value), n["key"]
+        else:
+            assert value == pytest.approx(n["value"], rel=1e-9, abs=1e-12), n["key"]
+        if n["stderr"] is not None:
+            assert got[n["key"]]["stderr"] == pytest.approx(n["stderr"], rel=1e-9)
+    page = write_report([set_dir], tmp_path / "report.html")
+    assert page.stat().st_size > 1000
+
+
+def test_the_readme_shows_the_table():
+    """table.py writes README.md's table from table.json (they cannot drift apart)."""
+    sys.path.insert(0, str(ROOT))
+    try:
+        import table
+    finally:
+        sys.path.remove(str(ROOT))
+    text = (ROOT / "README.md").read_text()
+    if SETS:
+        assert table.markdown(json.loads(TABLE.read_text())) in text
+    else:
+        assert "No set has finished yet." in text
