@@ -106,6 +106,26 @@ def test_sigkill_mid_phase_then_resume_is_bitwise_identical(reference, tmp_path)
     assert_same_results(reference / "ref.h5", out)
 
 
+def test_a_crash_before_any_timed_checkpoint_resumes_from_the_built_sample(
+        reference, tmp_path, monkeypatch):
+    """The checkpoint written as the run starts: a crash in the first phase, before any
+    other checkpoint, resumes to the same results as a run that never stopped."""
+    out = tmp_path / "crashed.h5"
+    cfg = loads_config(RUN.format(steps=120000).replace("checkpoint_every = 5000", ""))
+
+    def crash(self, k, progress):
+        raise RuntimeError("the machine went down")
+
+    with monkeypatch.context() as m:
+        m.setattr(Simulation, "run_phase", crash)
+        with pytest.raises(RuntimeError):
+            Simulation(cfg).run(out, progress=False)
+    ck = read_checkpoint(checkpoint_path(out))
+    assert ck.progress["progress"]["phase"] == 0 and ck.state.step == 0
+    resume(out, progress=False)
+    assert_same_results(reference / "ref.h5", out)
+
+
 def test_ctrl_c_writes_checkpoint_and_exits_cleanly(reference, tmp_path):
     out = tmp_path / "stopped.h5"
     proc = subprocess.Popen(cli("run", str(reference / "run.toml"), "-o", str(out), "-q"),

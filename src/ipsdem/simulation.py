@@ -344,6 +344,9 @@ class Simulation:
         status = "complete"
         previous = self._catch_interrupt()
         try:
+            if self.state.step == 0 and self.progress.phase == 0 and not self.progress.started:
+                # the sample as built: a crash before the first timed checkpoint can resume
+                self.checkpoint()
             while self.progress.phase < len(self.cfg.phase):
                 self.run_phase(self.progress.phase, progress)
         except Interrupted:
