@@ -55,6 +55,19 @@ def test_run_writes_complete_results(small_config, tmp_path):
     assert np.all(last["overlap"] > 0) and np.all(last["contact_area"] > 0)
 
 
+def test_the_results_object_speaks_briefly_and_names_a_misspelt_series(small_config,
+                                                                       tmp_path):
+    out = tmp_path / "out.h5"
+    Simulation(loads_config(small_config.read_text())).run(out, progress=False)
+    res = ipsdem.read_results(out)
+    text = repr(res)
+    assert len(text) < 300 and "out.h5" in text and "complete" in text
+    assert f"{len(res['time'])} samples" in text and f"{len(res.snapshots)} snapshots" in text
+    assert set(res.keys()) == set(res.timeseries) and "porosity" in res
+    with pytest.raises(KeyError, match="did you mean 'porosity'"):
+        res["porosty"]
+
+
 def test_snapshots_only_where_asked_without_phase_end_ones(small_config, tmp_path):
     """``phase_end_snapshots = false``: the snapshots every 500 steps only, none at the
     phase ends (nor with nothing asked for); the time series are unchanged."""
@@ -216,9 +229,24 @@ def test_commands_load_their_modules_on_first_use():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == "[]"
+    # nor does the listing of ``ipsdem --help``
+    code = ("import sys; from ipsdem.cli import main\n"
+            "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "print(sorted(set(sys.modules) & {'matplotlib', 'dask', 'ipsdem.sweep', "
+            "'ipsdem.experiments.paper', 'ipsdem.report', 'scipy.signal'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip().splitlines()[-1] == "[]"
     runner = CliRunner()
     listing = runner.invoke(main, ["--help"])
     assert listing.exit_code == 0
+    # the stored lines are the commands' own
+    import importlib
+
+    from ipsdem.cli import LAZY_COMMANDS
+    for name, (locator, line) in LAZY_COMMANDS.items():
+        module, attr = locator.split(":")
+        assert getattr(importlib.import_module(module), attr).get_short_help_str(10**6) == line
     for name in ("paper", "plot", "report", "sweep", "run", "resume"):
         assert f"  {name} " in listing.output, name
         result = runner.invoke(main, [name, "--help"])

@@ -16,12 +16,21 @@ from ipsdem.state import BlowUpError
 
 EXAMPLES = ("compaction", "lattice", "cylinder")
 #: commands whose modules are imported only when the command is called: ``plot``
-#: (matplotlib) and the others would add about a second to every start, ``ipsdem run`` too
+#: (matplotlib) and the others would add about a second to every start, ``ipsdem run`` too;
+#: with the line ``ipsdem --help`` shows for each, so that the listing imports none of them
+#: (a test checks that these are the commands' own short help)
 LAZY_COMMANDS = {
-    "paper": "ipsdem.experiments.paper:paper_command",
-    "plot": "ipsdem.plotting.run_plot:plot_command",
-    "report": "ipsdem.report:report_command",
-    "sweep": "ipsdem.sweep:sweep_command",
+    "paper": ("ipsdem.experiments.paper:paper_command",
+              "Run one of the paper's simulation sets A-E, then its summary and figures."),
+    "plot": ("ipsdem.plotting.run_plot:plot_command",
+             "Plot one run: porosity against time, strain rate against porosity, sample "
+             "slices."),
+    "report": ("ipsdem.report:report_command",
+               "Write one self-contained HTML report of set directories (from 'ipsdem "
+               "paper')."),
+    "sweep": ("ipsdem.sweep:sweep_command",
+              "Run BASE once for each combination of the --vary values, in parallel "
+              "(dask)."),
 }
 
 
@@ -33,9 +42,26 @@ class _LazyGroup(click.Group):
 
     def get_command(self, ctx, name):
         if name in LAZY_COMMANDS and name not in self.commands:
-            module, attr = LAZY_COMMANDS[name].split(":")
+            module, attr = LAZY_COMMANDS[name][0].split(":")
             self.add_command(getattr(importlib.import_module(module), attr), name)
         return super().get_command(ctx, name)
+
+    def format_commands(self, ctx, formatter):
+        """The listing of ``--help``, with the lazy commands' stored lines."""
+        names = self.list_commands(ctx)
+        limit = formatter.width - 6 - max(map(len, names), default=0)  # as click's own
+        rows = []
+        for name in names:
+            if name in LAZY_COMMANDS and name not in self.commands:
+                stand_in = click.Command(name, help=LAZY_COMMANDS[name][1])
+                rows.append((name, stand_in.get_short_help_str(limit)))
+            else:
+                cmd = self.get_command(ctx, name)
+                if cmd is not None and not cmd.hidden:
+                    rows.append((name, cmd.get_short_help_str(limit)))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
 
 
 def example_text(name: str) -> str:

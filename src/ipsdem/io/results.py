@@ -23,6 +23,7 @@ flush) while it writes them.
 
 from __future__ import annotations
 
+import difflib
 import os
 import time
 from dataclasses import dataclass, field
@@ -183,9 +184,10 @@ class ResultsWriter:
         self.close("complete" if exc_type is None else "failed")
 
 
-@dataclass
+@dataclass(repr=False)
 class Results:
-    """A results file read into memory."""
+    """A results file read into memory: ``res["porosity"]`` is a time series,
+    ``res.keys()`` their names, ``res.snapshots`` the snapshots."""
 
     path: Path
     config: str
@@ -197,7 +199,27 @@ class Results:
     cycles: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> np.ndarray:
-        return self.timeseries[name]
+        try:
+            return self.timeseries[name]
+        except KeyError:
+            near = difflib.get_close_matches(str(name), self.timeseries, n=3)
+            hint = f"; did you mean {', '.join(map(repr, near))}?" if near else ""
+            raise KeyError(f"{self.path.name} has no time series {name!r}{hint} (its time "
+                           f"series: {', '.join(self.timeseries)})") from None
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.timeseries
+
+    def keys(self):
+        """The names of the time series."""
+        return self.timeseries.keys()
+
+    def __repr__(self) -> str:
+        n = len(next(iter(self.timeseries.values()), ()))
+        return (f"<Results {self.path.name}: {self.status}, ipsdem {self.version}, phases "
+                f"{self.phase_names}, {n} samples of {len(self.timeseries)} time series, "
+                f"{len(self.snapshots)} snapshots, {len(next(iter(self.cycles.values()), ()))}"
+                f" load cycles>")
 
 
 def read_results(path: str | Path) -> Results:
