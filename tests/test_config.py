@@ -64,6 +64,18 @@ def test_phase_kind_requirements():
     assert "phase[0].until" in error_of(data)
 
 
+def test_a_time_star_goal_without_pressure_solution_is_rejected_up_front():
+    """t* runs only while pressure solution is on: such a phase would never end."""
+    data = with_value(("phase", 0), {"kind": "hold", "stress": 1e6,
+                                     "until": {"time_star": 0.01}})
+    msg = error_of(data)
+    assert "phase[0]" in msg and "until.time_star" in msg and "never end" in msg
+    data = with_value(("phase", 0), {"kind": "hold", "stress": 1e6, "pressure_solution": True,
+                                     "until": {"time_star": 0.01}})
+    data["pressure_solution"] = {"law": "diffusion", "z": 1e-13}
+    assert parse_config(data).phase[0].until.time_star == 0.01
+
+
 def test_bad_discriminator_lists_allowed_sources():
     msg = error_of(with_value(("sample", "source"), "magic"))
     assert "sample" in msg and "'lattice'" in msg and "'file'" in msg

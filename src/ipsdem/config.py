@@ -287,6 +287,12 @@ class Phase(_Model):
             raise ValueError(f"'high' ({self.high}) must exceed 'low' ({self.low})")
         if k == "settle" and (self.gravity_value <= 0.0):
             raise ValueError("a 'settle' phase needs gravity > 0")
+        if self.until is not None and self.until.time_star is not None and \
+                not self.pressure_solution:
+            raise ValueError("'until.time_star' counts the dimensionless time of pressure "
+                             "solution, which this phase has off (pressure_solution = false): "
+                             "it would never end; give 'steps' or 'time', or turn pressure "
+                             "solution on")
         return self
 
     @property
