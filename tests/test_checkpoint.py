@@ -58,6 +58,7 @@ def assert_same_results(a_path, b_path):
     assert set(a.timeseries) == set(b.timeseries)
     for name in a.timeseries:
         assert np.array_equal(a[name], b[name], equal_nan=True), name
+    assert a.phase_ends == b.phase_ends and len(a.phase_ends) == 2
     assert len(a.snapshots) == len(b.snapshots)
     for sa, sb in zip(a.snapshots, b.snapshots):
         for name, value in sa.items():

@@ -90,6 +90,43 @@ def test_snapshots_only_where_asked_without_phase_end_ones(small_config, tmp_pat
         loads_config(text.replace("snapshot_every = 500", 'phase_end_snapshots = "no"'))
 
 
+def test_each_phase_says_what_ended_it_and_a_goal_out_of_reach_ends_with_a_warning(
+        small_config, tmp_path, monkeypatch):
+    """The results file and the summary line name the condition that ended each phase; a
+    load with a porosity goal it cannot reach stops once it is at rest (not after millions
+    of steps), and a phase that ends on its step limit before its goal is a warning."""
+    out = tmp_path / "out.h5"
+    result = CliRunner().invoke(main, ["run", str(small_config), "-o", str(out), "-q"])
+    assert result.exit_code == 0, result.output
+    res = ipsdem.read_results(out)
+    assert res.phase_ends == [{"phase": "load", "ended_by": "settled"},
+                              {"phase": "hold", "ended_by": "steps"}]
+    assert "phases ended by: load: settled, hold: steps" in result.output
+    assert res.warnings == []
+    from ipsdem import simulation
+
+    monkeypatch.setattr(simulation, "STALL_STEPS", 3000)
+    text = small_config.read_text().replace("until = { settled = 1e-7, steps = 200000 }",
+                                            "until = { porosity = 0.05 }")
+    stalled = tmp_path / "stalled.toml"
+    stalled.write_text(text)
+    out2 = tmp_path / "stalled.h5"
+    result = CliRunner().invoke(main, ["run", str(stalled), "-o", str(out2), "-q"])
+    assert result.exit_code == 0, result.output
+    res = ipsdem.read_results(out2)
+    assert res.phase_ends[0]["ended_by"] == "stalled"
+    assert res["step"][res["phase"] == 0][-1] < 200000
+    assert "porosity 0.05" in res.warnings[0] and "without pressure solution" in res.warnings[0]
+    assert "warning: phase 'load' stopped" in result.output
+    short = tmp_path / "short.toml"
+    short.write_text(small_config.read_text().replace(
+        "until = { settled = 1e-7, steps = 200000 }", "until = { settled = 1e-12, steps = 50 }"))
+    Simulation(loads_config(short.read_text())).run(tmp_path / "short.h5", progress=False)
+    res = ipsdem.read_results(tmp_path / "short.h5")
+    assert res.phase_ends[0]["ended_by"] == "steps"
+    assert "step limit (50) before its goal (settled 1e-12)" in res.warnings[0]
+
+
 def test_bad_config_fails_before_work(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text(lattice_config().replace("friction = 0.6", "friction = -1"))

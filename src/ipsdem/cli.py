@@ -86,6 +86,8 @@ def _guarded(work, output: Path):
         click.echo(f"interrupted; results so far are in {output}", err=True)
         sys.exit(130)
     click.echo(summary.line())
+    for warning in summary.warnings:
+        click.echo(f"warning: {warning}", err=True)
     click.echo(f"results: {output}")
 
 

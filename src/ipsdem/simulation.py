@@ -41,6 +41,10 @@ from ipsdem.space import top_area
 from ipsdem.state import State, sphere_mass
 
 SERVO_KINDS = ("load", "hold", "cycle")
+#: a phase without pressure solution whose porosity has not fallen by STALL_POROSITY in
+#: STALL_STEPS steps has come to rest: its porosity or strain goal is out of reach
+STALL_POROSITY = 1e-5
+STALL_STEPS = 500_000
 
 
 class Interrupted(Exception):
@@ -132,6 +136,12 @@ class Summary:
     wall_seconds: float
     status: str = "complete"
     cycles: list = field(default_factory=list)
+    ends: list = field(default_factory=list)  # per finished phase: see Progress.ends
+
+    @property
+    def warnings(self) -> list[str]:
+        """The phases that ended on a safety limit short of their goal."""
+        return [e["warning"] for e in self.ends if e.get("warning")]
 
     def line(self) -> str:
         rate = self.steps / self.wall_seconds if self.wall_seconds > 0 else float("nan")
@@ -142,6 +152,9 @@ class Summary:
         if self.cycles:
             out += "; porosity after each cycle: " + ", ".join(
                 f"{100 * p:.3f}" for p in self.cycles) + " %"
+        if self.ends:
+            out += "; phases ended by: " + ", ".join(f"{e['phase']}: {e['ended_by']}"
+                                                     for e in self.ends)
         return out
 
 
@@ -160,6 +173,11 @@ class Progress:
     stage: str = "up"
     cycle_porosity: list = field(default_factory=list)
     done: bool = False
+    # the lowest porosity of the phase so far and the phase step it was reached at
+    best_porosity: float | None = None
+    best_step: int = 0
+    # per finished phase: {"phase": name, "ended_by": condition, "warning": text or absent}
+    ends: list = field(default_factory=list)
 
 
 def _starting_state(cfg: Config) -> State:
@@ -364,7 +382,8 @@ class Simulation:
         return Summary(steps=st.step, model_time=st.time, porosity=obs.porosity(st),
                        wall_stress=obs.wall_stress(st), coordination=obs.coordination(st),
                        wall_seconds=wallclock.perf_counter() - start, status=status,
-                       cycles=list(self.progress.cycle_porosity))
+                       cycles=list(self.progress.cycle_porosity),
+                       ends=list(self.progress.ends))
 
     def _catch_interrupt(self):
         """Ctrl-C sets a flag; the loop then checkpoints and stops between chunks."""
@@ -385,31 +404,61 @@ class Simulation:
                          self.writer.arrays("timeseries"), self.writer.arrays("cycles"))
         self._last_ckpt_wall = wallclock.monotonic()
 
-    def phase_done(self, phase: Phase) -> bool:
+    def phase_done(self, phase: Phase) -> str:
+        """The condition that ends the phase now ('' while it goes on)."""
         st, u, pr = self.state, phase.until, self.progress
         if pr.done:
-            return True
+            return "cycles"
         if phase.kind == "settle":
             ke = obs.kinetic_energy(st) / st.n
             if ke < phase.tolerance_value * self.derived.m_mean * phase.gravity_value * 2 * \
                     self.derived.r_mean:
-                return True
+                return "at rest"
         if u is None:
-            return False
+            return ""
         steps = pr.phase_steps
         if u.steps is not None and steps >= u.steps:
-            return True
+            return "steps"
         if u.time is not None and steps * st.par[P.DT] >= u.time * (1 - 1e-12):
-            return True
+            return "time"
         if u.time_star is not None and self.scaling.phase_time_star >= u.time_star:
-            return True
+            return "time_star"
         if u.strain is not None and abs(pr.h_start - obs.height(st)) / pr.h_start >= u.strain:
-            return True
-        if u.porosity is not None and obs.porosity(st) <= u.porosity:
-            return True
+            return "strain"
+        phi = obs.porosity(st)
+        if u.porosity is not None and phi <= u.porosity:
+            return "porosity"
         if u.settled is not None and st.info[INFO_SERVO_ERR] < u.settled:
-            return True
-        return False
+            return "settled"
+        if (u.porosity is not None or u.strain is not None) and not phase.pressure_solution \
+                and phase.kind in ("load", "hold", "fixed"):
+            # without pressure solution a sample under a constant load comes to rest: a
+            # porosity or strain goal it has not reached by then it never reaches (derived)
+            if pr.best_porosity is None or phi < pr.best_porosity - STALL_POROSITY:
+                pr.best_porosity, pr.best_step = phi, steps
+            elif steps - pr.best_step >= STALL_STEPS:
+                return "stalled"
+        return ""
+
+    def _phase_end(self, k: int, phase: Phase, reason: str) -> dict:
+        """What ended phase ``k``, and a warning where a safety limit ended it short of
+        its goal."""
+        st, u = self.state, phase.until
+        end = {"phase": self.phase_names[k], "ended_by": reason}
+        goals = [] if u is None else [g for g in ("time_star", "strain", "porosity", "settled")
+                                       if getattr(u, g) is not None]
+        if reason == "stalled":
+            end["warning"] = (
+                f"phase '{self.phase_names[k]}' stopped: the porosity stayed at "
+                f"{100 * obs.porosity(st):.3f} % for {STALL_STEPS} steps without pressure "
+                f"solution, short of its goal ("
+                + ", ".join(f"{g} {getattr(u, g):g}" for g in goals) + ")")
+        elif reason == "steps" and goals:
+            end["warning"] = (
+                f"phase '{self.phase_names[k]}' ended on its step limit ({u.steps}) before its "
+                "goal (" + ", ".join(f"{g} {getattr(u, g):g}" for g in goals) + "); porosity "
+                f"{100 * obs.porosity(st):.3f} %")
+        return end
 
     def _cycle_step(self, k: int, phase: Phase) -> None:
         """Load cycling: high, then low, then record the porosity (paper section 3.3)."""
@@ -452,6 +501,7 @@ class Simulation:
             pr.started, pr.phase_steps, pr.phase_t0 = True, 0, st.time
             pr.h_start = obs.height(st)
             pr.cycle, pr.stage, pr.cycle_porosity, pr.done = 0, "up", [], False
+            pr.best_porosity, pr.best_step = None, 0
             if out.snapshot_porosity is not None and pr.next_porosity_snapshot is None:
                 step = out.snapshot_porosity
                 pr.next_porosity_snapshot = math.floor(obs.porosity(st) / step) * step
@@ -482,7 +532,8 @@ class Simulation:
                     bar.set_postfix_str(
                         f"t={st.time:.4g}s phi={100 * obs.porosity(st):.3f}% "
                         f"sigma={obs.wall_stress(st):.4g}Pa", refresh=False)
-                if self.phase_done(phase):
+                reason = self.phase_done(phase)
+                if reason:
                     break
                 if self._stop:
                     self.checkpoint()
@@ -491,11 +542,13 @@ class Simulation:
                 self._maybe_checkpoint()
         finally:
             bar.close()
+        pr.ends.append(self._phase_end(k, phase, reason))
         if writer is not None:
             if st.step % out.sample_every != 0:
                 writer.append(self.record(k))
             if out.phase_end_snapshots:
                 self.snapshot(writer, k)
+            writer.phase_ends(pr.ends)
         pr.phase += 1
         pr.started = False
         self.checkpoint()
@@ -542,4 +595,5 @@ def resume(results: str | Path, progress: bool = True, threads: int | None = Non
         raise ConfigError(f"the run of {results} is already complete; nothing to resume")
     writer = ResultsWriter.rebuild(results, ck.config, sim.phase_names, sim.columns,
                                    ck.timeseries, ck.cycles, ck.progress["nsnap"])
+    writer.phase_ends(sim.progress.ends)
     return sim.run(writer=writer, progress=progress)

@@ -257,6 +257,8 @@ def _load_run(set_dir: Path, entry: dict) -> RunData:
         run.status = res.status
     if run.status != "complete":
         run.error = f"status {run.status}: its results so far are used; "
+    for warning in res.warnings:  # a phase that ended on a safety limit short of its goal
+        run.error = (run.error or "") + warning + "; "
     if run.steps is None and "step" in res.timeseries and len(res["step"]):
         run.steps = int(res["step"][-1])
     _geometry(run, res)

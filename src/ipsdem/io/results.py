@@ -3,7 +3,8 @@
 Layout::
 
     /                       attrs: config (validated config, TOML), ipsdem_version,
-                                   phase_names (one per [[phase]]), status
+                                   phase_names (one per [[phase]]), status,
+                                   phase_ends (JSON: what ended each finished phase)
     /timeseries/<name>      1-D datasets, one value per sample (see TIMESERIES)
     /snapshots/<n>          attrs: time, porosity, step, phase
         position, radius, velocity             (particles)
@@ -24,6 +25,7 @@ flush) while it writes them.
 from __future__ import annotations
 
 import difflib
+import json
 import os
 import time
 from dataclasses import dataclass, field
@@ -169,6 +171,11 @@ class ResultsWriter:
         self.nsnap += 1
         self.h5.flush()
 
+    def phase_ends(self, ends: list) -> None:
+        """What ended each finished phase (attribute ``phase_ends``, JSON)."""
+        self.h5.attrs["phase_ends"] = json.dumps(ends)
+        self.h5.flush()
+
     def close(self, status: str = "complete") -> None:
         if self.h5.id.valid:
             try:
@@ -197,6 +204,13 @@ class Results:
     timeseries: dict[str, np.ndarray]
     snapshots: list[dict] = field(default_factory=list)
     cycles: dict[str, np.ndarray] = field(default_factory=dict)
+    #: per finished phase: {"phase", "ended_by", and "warning" where a safety limit ended it
+    #: short of its goal}
+    phase_ends: list[dict] = field(default_factory=list)
+
+    @property
+    def warnings(self) -> list[str]:
+        return [e["warning"] for e in self.phase_ends if e.get("warning")]
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -254,6 +268,7 @@ def read_results(path: str | Path) -> Results:
             timeseries=ts,
             snapshots=snaps,
             cycles=cycles,
+            phase_ends=json.loads(h5.attrs.get("phase_ends", "[]")),
         )
 
 
