@@ -113,3 +113,45 @@ def test_valid_values_are_kept_exactly(friction, stress):
     cfg = parse_config(data)
     assert cfg.material.friction == friction and cfg.phase[0].stress == stress
     assert loads_config(cfg.to_toml()) == cfg
+
+
+SECTIONS = {"material": "Material", "walls": "Walls", "servo": "Servo",
+            "pressure_solution": "PressureSolution", "output": "Output", "run": "Run"}
+
+
+def _doc_default(text: str):
+    """A table's default cell as a value, or None where it is prose."""
+    text = text.strip().strip("`")
+    if text in ("true", "false"):
+        return text == "true"
+    if text.startswith('"') and text.endswith('"'):
+        return text[1:-1]
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+@pytest.mark.parametrize("section", SECTIONS)
+def test_the_docs_defaults_are_the_codes(section):
+    """Every plain default in docs/config.md's table of a section is the model's."""
+    import re
+    from pathlib import Path
+
+    from ipsdem import config as config_module
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "config.md").read_text()
+    body = doc.split(f"## `[{section}]`", 1)[1].split("\n## ", 1)[0]
+    fields = getattr(config_module, SECTIONS[section]).model_fields
+    checked = 0
+    for line in body.splitlines():
+        m = re.match(r"\| `(\w+)` \|.*\| ([^|]*) \|$", line)
+        if not m or m.group(1) not in fields:
+            continue
+        want = _doc_default(m.group(2))
+        if want is None:
+            continue
+        got = fields[m.group(1)].default
+        assert got == want, (section, m.group(1), got, want)
+        checked += 1
+    assert checked > 0
