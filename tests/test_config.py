@@ -155,3 +155,20 @@ def test_the_docs_defaults_are_the_codes(section):
         assert got == want, (section, m.group(1), got, want)
         checked += 1
     assert checked > 0
+
+
+def test_a_binary_file_a_sample_too_big_and_an_underflowing_radius_are_clear(tmp_path):
+    """Not a traceback: a non-UTF-8 file, more spheres than the memory holds, a time step
+    that floating point cannot hold."""
+    from ipsdem.config import load_config
+    from ipsdem.simulation import Simulation
+
+    path = tmp_path / "bin.toml"
+    path.write_bytes(bytes([0xE7, 0x00, 0xFF, 0x10]) * 20)
+    with pytest.raises(ConfigError, match="not a TOML text file .UTF-8.: byte 0xe7"):
+        load_config(path)
+    huge = with_value(("sample", "nx"), 10**20)
+    assert "spheres need about" in error_of(huge) and "memory" in error_of(huge)
+    tiny = parse_config(with_value(("sample", "radius"), 1e-300))
+    with pytest.raises(ConfigError, match="time step is not a usable number"):
+        Simulation(tiny)

@@ -9,6 +9,7 @@ allowed.  Unknown keys are errors.  The schema is documented in
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
@@ -347,6 +348,20 @@ class Config(_Model):
     run: Run = Run()
 
     @model_validator(mode="after")
+    def _fits_in_memory(self):
+        n = (self.sample.nx * self.sample.ny * self.sample.nz
+             if isinstance(self.sample, LatticeSample) else
+             self.sample.count if isinstance(self.sample, RandomSample) else None)
+        if n is not None:
+            need, have = n * BYTES_PER_SPHERE, machine_memory()
+            if have is not None and need > have:
+                raise ValueError(
+                    f"{n:,} spheres need about {need / 2**30:.3g} GiB (about "
+                    f"{BYTES_PER_SPHERE} bytes a sphere), more than this machine's "
+                    f"{have / 2**30:.3g} GiB of memory")
+        return self
+
+    @model_validator(mode="after")
     def _ps_defined(self):
         for k, p in enumerate(self.phase):
             if p.pressure_solution and self.pressure_solution.law == "off":
@@ -360,6 +375,19 @@ class Config(_Model):
     def with_threads(self, threads: int) -> "Config":
         """A copy that runs the compiled kernels on ``threads`` threads (``run.threads``)."""
         return self.model_copy(update={"run": self.run.model_copy(update={"threads": threads})})
+
+
+#: memory of a run a sphere, neighbour lists and contact history included (measured up to
+#: 189,000 spheres: under 2 KB, benchmarks/RESULTS.md), with room for the samples in memory
+BYTES_PER_SPHERE = 4096
+
+
+def machine_memory() -> int | None:
+    """This machine's physical memory [bytes], or None where it cannot be read."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return None
 
 
 def drop_none(obj: Any) -> Any:
@@ -424,9 +452,12 @@ def load_config(path: str | Path) -> Config:
     """Read and validate a TOML configuration file."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as err:
         raise ConfigError(f"cannot read configuration {path}: {err.strerror}") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"configuration {path} is not a TOML text file (UTF-8): byte "
+                          f"0x{err.object[err.start]:02x} at position {err.start}") from None
     return loads_config(text, base_dir=path.parent)
 
 

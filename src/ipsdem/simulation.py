@@ -77,6 +77,14 @@ class Derived:
         m_min = float(sphere_mass(np.array([r.min()]), mat.density)[0])
         t_c = math.sqrt(m_min / k_max)  # paper section 3.2: t_c = sqrt(m_min / k)
         dt = cfg.run.dt if cfg.run.dt is not None else cfg.run.dt_factor * t_c
+        if not (math.isfinite(dt) and dt > 0.0 and math.isfinite(k_max * dt)
+                and k_max * dt > 0.0 and float(r.min()) ** 2 > 0.0):
+            raise ConfigError(
+                "invalid configuration:\n  the time step is not a usable number (dt = "
+                f"{dt:g} s from the smallest sphere's mass {m_min:g} kg, radius "
+                f"{float(r.min()):g} m, and the largest stiffness {k_max:g} N/m): give radii, "
+                "density and stiffnesses that floating point can hold (e.g. radii near 1 m, "
+                "as the paper scales them)")
         r_min = float(r.min())
         r_mean = float(r.mean())
         skin = cfg.run.skin if cfg.run.skin is not None else 0.2 * r_min
