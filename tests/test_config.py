@@ -172,3 +172,19 @@ def test_a_binary_file_a_sample_too_big_and_an_underflowing_radius_are_clear(tmp
     tiny = parse_config(with_value(("sample", "radius"), 1e-300))
     with pytest.raises(ConfigError, match="time step is not a usable number"):
         Simulation(tiny)
+
+
+@pytest.mark.parametrize("path,value", [
+    (("material", "friction"), True), (("material", "friction"), "0.6"),
+    (("sample", "nx"), "2"), (("sample", "nx"), False),
+    (("run", "dt_factor"), "0.1"), (("phase", 0, "until", "steps"), True),
+    (("phase", 0, "stress"), "1e6"), (("domain", "top"), "5")])
+def test_a_boolean_or_a_string_is_not_a_number(path, value):
+    msg = error_of(with_value(path, value))
+    assert f"{path[-1]} = {value!r}: must be a number" in msg
+    table = ".".join(f"[{k}]" if isinstance(k, int) else k for k in path[:-1])
+    assert table.replace(".[", "[") in msg
+
+
+def test_an_integer_is_still_a_number():
+    assert parse_config(with_value(("material", "friction"), 1)).material.friction == 1.0
