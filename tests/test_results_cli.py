@@ -289,3 +289,38 @@ def test_commands_load_their_modules_on_first_use():
         result = runner.invoke(main, [name, "--help"])
         assert result.exit_code == 0 and "Usage:" in result.output, (name, result.output)
     assert runner.invoke(main, ["nosuch"]).exit_code != 0
+
+
+BAD_BEFORE_RUN = [
+    # (what to change in a lattice config, the key the message names)
+    ('[sample]\nsource = "file"\npath = "nosuch.csv"', "sample.path"),
+    ('[sample]\nsource = "file"\npath = "."', "sample.path"),
+    ('[sample]\nsource = "checkpoint"\npath = "nosuch.h5"', "sample.path"),
+    ("cylinder", "domain.radius"),
+    ("top", "domain.top"),
+    ("margin", "list_margin"),
+]
+
+
+@pytest.mark.parametrize("change,key", BAD_BEFORE_RUN)
+def test_check_refuses_what_run_would_refuse(tmp_path, change, key):
+    """`ipsdem check` reads the sample and the geometry as `run` does: a config it passes
+    is one that `run` starts; the message names the key, and there is no traceback."""
+    text = lattice_config(nx=3, ny=3, nz=3)
+    if change == "cylinder":
+        text = text.replace('lateral = "periodic"', 'lateral = "cylinder"\nradius = 0.5')
+    elif change == "top":
+        text = text.replace('lateral = "periodic"', 'lateral = "periodic"\nbottom = 5.0\ntop = 1.0')
+    elif change == "margin":
+        text += "\n[run]\nskin = 0.1\nlist_margin = 0.5\n"
+    else:
+        head, rest = text.split("[domain]", 1)
+        text = change + "\n\n[domain]" + rest
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    for command in (["check", str(path)], ["run", str(path), "-o", str(tmp_path / "o.h5"),
+                                          "-q"]):
+        result = CliRunner().invoke(main, command)
+        assert result.exit_code != 0, (command, result.output)
+        assert isinstance(result.exception, SystemExit), result.exception  # no traceback
+        assert key in result.output, result.output

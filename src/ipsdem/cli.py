@@ -226,8 +226,11 @@ def export(results: Path, vtk_dir: Path | None, lammps_file: Path | None,
 @click.argument("config", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 def check(config: Path) -> None:
     """Validate CONFIG without running it; print the full configuration with defaults."""
+    from ipsdem.simulation import prepare
+
     try:
         cfg = load_config(config)
+        prepare(cfg)  # the sample and the geometry, as ``run`` reads them before its work
     except ConfigError as err:
         raise click.ClickException(f"{config}: {err}") from None
     click.echo(cfg.to_toml(), nl=False)

@@ -102,6 +102,8 @@ def make_sample(cfg, rng: np.random.Generator):
         path = Path(sample.path)
         if not path.exists():
             raise ConfigError(f"sample.path: file {path} does not exist")
+        if not path.is_file():
+            raise ConfigError(f"sample.path: {path} is not a file (a directory?)")
         fmt = sample.format
         if fmt == "auto":
             fmt = "csv" if path.suffix.lower() == ".csv" else "lammps"

@@ -33,7 +33,7 @@ from ipsdem.config import (
 )
 from ipsdem.engine import INFO_SERVO_COUNT, INFO_SERVO_ERR, INFO_SERVO_SUM
 from ipsdem.io.checkpoint import Checkpoint, checkpoint_path, write_checkpoint
-from ipsdem.io.results import TIMESERIES, ResultsWriter
+from ipsdem.io.results import TIMESERIES, ResultsError, ResultsWriter
 from ipsdem.neighbors import MARGIN_OF_SKIN
 from ipsdem.sample import make_sample
 from ipsdem.scaling import Scaling
@@ -195,12 +195,36 @@ def _starting_state(cfg: Config) -> State:
     path = Path(cfg.sample.path)
     if not path.name.endswith(".checkpoint.h5"):
         path = checkpoint_path(path)
-    st = read_checkpoint(path, resume=False).state
+    try:
+        st = read_checkpoint(path, resume=False).state
+    except ResultsError as err:
+        raise ConfigError(f"invalid configuration:\n  sample.path: {err}") from None
     lateral = P.LATERAL_CYLINDER if isinstance(cfg.domain, CylinderDomain) else P.LATERAL_PERIODIC
     if int(st.box[P.LATERAL]) != lateral:
         raise ConfigError("invalid configuration:\n  domain.lateral: differs from the lateral "
                           f"boundary of the saved state in {path}")
     return st
+
+
+def prepare(cfg: Config, rng: np.random.Generator | None = None):
+    """Everything a run reads and checks before its state is built: the sample (from its
+    file, an earlier run or the random insertion), the boundaries and the derived numbers.
+    ``ipsdem check`` calls it, so that a config it passes is one ``ipsdem run`` starts.
+
+    Returns ``(start, x, r, box, derived)``; ``start`` is the earlier run's state for a
+    ``checkpoint`` sample, else None.  Raises :class:`ConfigError`.
+    """
+    rng = np.random.default_rng(cfg.run.seed) if rng is None else rng
+    start = None
+    if isinstance(cfg.sample, CheckpointSample):
+        start = _starting_state(cfg)
+        x, r, box = start.x, start.r, start.box.copy()
+    else:
+        x, r, top = make_sample(cfg, rng)
+        box = build_box(cfg, x, r, top)
+    derived = Derived.from_config(cfg, r, float(box[P.ZTOP] - box[P.ZBOT]))
+    check_geometry(cfg, float(r.max()), derived.skin, derived.margin)
+    return start, x, r, box, derived
 
 
 class Simulation:
@@ -215,15 +239,8 @@ class Simulation:
         if checkpoint is not None:
             self._restore(checkpoint)
             return
-        start = None
-        if isinstance(cfg.sample, CheckpointSample):
-            start = _starting_state(cfg)
-            x, r, box = start.x, start.r, start.box.copy()
-        else:
-            x, r, top = make_sample(cfg, self.rng)
-            box = build_box(cfg, x, r, top)
-        self.derived = d = Derived.from_config(cfg, r, float(box[P.ZTOP] - box[P.ZBOT]))
-        check_geometry(cfg, float(r.max()), d.skin, d.margin)
+        start, x, r, box, d = prepare(cfg, self.rng)
+        self.derived = d
         par = P.empty_par()
         mat, walls = cfg.material, cfg.walls
         par[P.KN] = mat.normal_stiffness
