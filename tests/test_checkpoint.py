@@ -276,7 +276,7 @@ until = {{ steps = 500 }}
         Simulation(loads_config(text.replace('lateral = "periodic"',
                                              'lateral = "cylinder"\nradius = 10.0')))
     os.remove(checkpoint_path(first))
-    with pytest.raises(ResultsError, match="no checkpoint"):
+    with pytest.raises(ConfigError, match="sample.path: no checkpoint"):
         Simulation(loads_config(text))
 
 
