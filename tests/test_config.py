@@ -188,3 +188,11 @@ def test_a_boolean_or_a_string_is_not_a_number(path, value):
 
 def test_an_integer_is_still_a_number():
     assert parse_config(with_value(("material", "friction"), 1)).material.friction == 1.0
+
+
+def test_dt_and_dt_factor_are_not_both_given():
+    data = with_value(("run", "dt"), 1e-5)
+    data["run"]["dt_factor"] = 0.2
+    assert "give dt" in error_of(data) and "not both" in error_of(data)
+    cfg = parse_config(with_value(("run", "dt"), 1e-5))  # and its saved form reloads
+    assert loads_config(cfg.to_toml()).run.dt == 1e-5

@@ -325,15 +325,27 @@ class Output(_Model):
     checkpoint_minutes: Annotated[float, Field(ge=0.0)] = 10.0  # 0: never by the clock
 
 
+#: the paper's time step, t_c / 10 (section 3.2)
+DT_FACTOR = 0.1
+
+
 class Run(_Model):
     seed: Annotated[int, Field(ge=0)] = 0
     dt: PositiveFloat | None = None
-    dt_factor: Annotated[float, Field(gt=0.0, le=0.5)] = 0.1
+    dt_factor: Annotated[float, Field(gt=0.0, le=0.5)] = DT_FACTOR
     skin: PositiveFloat | None = None  # default 0.2 * r_min
     list_margin: PositiveFloat | None = None  # default neighbors.MARGIN_OF_SKIN * skin
     threads: Annotated[int, Field(ge=0)] = 0  # 0: all cores
     max_speed: PositiveFloat | None = None  # blow-up guard; default 0.1 r_min / dt
     max_overlap: Annotated[float, Field(gt=0.0, le=1.0)] = 0.5
+
+    @model_validator(mode="after")
+    def _one_time_step(self):
+        # (a saved config holds dt_factor's default beside dt: that one is no conflict)
+        if self.dt is not None and self.dt_factor != DT_FACTOR:
+            raise ValueError(f"give dt ({self.dt:g} s, the step itself) or dt_factor "
+                             f"({self.dt_factor:g}, the step as a fraction of t_c), not both")
+        return self
 
 
 class Config(_Model):
