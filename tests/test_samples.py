@@ -94,6 +94,39 @@ until = { steps = 1 }
         Simulation(cfg)
 
 
+@pytest.mark.parametrize("lateral", ["periodic", "cylinder"])
+def test_overlapping_input_spheres_are_named_before_the_first_step(tmp_path, lateral):
+    """Spheres of a file that overlap beyond the blow-up guard's limit are an input error
+    naming them (not 'numerical blow-up at step 1'); across the periodic boundary too;
+    small overlaps pass."""
+    rows = ["x,y,z,r", "2,2,1,1", "5,5,1,1", "5.5,5,1,1"]  # spheres 1 and 2: overlap 1.5
+    if lateral == "periodic":  # spheres 3 and 4 overlap by 1.4 through x = 0 = 10
+        rows += ["0.4,8,1,1", "9.8,8,1,1"]
+    rows += ["2,5,1,1", "2,6.9,1,1"]  # overlap 0.1: within the limit
+    path = tmp_path / "s.csv"
+    path.write_text("\n".join(rows) + "\n")
+    domain = ('lateral = "periodic"\nsize = [10.0, 10.0]' if lateral == "periodic" else
+              'lateral = "cylinder"\nradius = 20.0')
+    text = f"""
+[sample]
+source = "file"
+path = "{path}"
+[domain]
+{domain}
+[[phase]]
+kind = "fixed"
+until = {{ steps = 1 }}
+"""
+    with pytest.raises(ConfigError) as info:
+        Simulation(loads_config(text))
+    msg = str(info.value)
+    assert "spheres 1 and 2 by 1.5" in msg and "max_overlap" in msg
+    assert ("spheres 3 and 4 by 1.4" in msg) == (lateral == "periodic")
+    assert "by 0.1" not in msg
+    path.write_text("\n".join(rows[:2] + rows[-2:]) + "\n")
+    Simulation(loads_config(text))  # overlaps of 0.1 radius: accepted
+
+
 def test_sphere_outside_cylinder_is_rejected():
     cfg = loads_config("""
 [sample]

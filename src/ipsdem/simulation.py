@@ -27,6 +27,7 @@ from ipsdem.config import (
     Config,
     ConfigError,
     CylinderDomain,
+    FileSample,
     Phase,
     check_geometry,
     periodic_size,
@@ -206,6 +207,41 @@ def _starting_state(cfg: Config) -> State:
     return st
 
 
+def check_overlaps(x: np.ndarray, r: np.ndarray, box: np.ndarray, max_overlap: float) -> None:
+    """Spheres that overlap by more than ``max_overlap`` of the smaller radius (the blow-up
+    guard's limit, which would stop the run at its first step) are an input error that
+    names them."""
+    from scipy.spatial import cKDTree
+
+    pts = np.array(x, dtype=float)
+    size = None
+    if int(box[P.LATERAL]) == P.LATERAL_PERIODIC:
+        lx, ly = float(box[P.LX]), float(box[P.LY])
+        pts[:, 0] %= lx
+        pts[:, 1] %= ly
+        pts[:, 2] -= pts[:, 2].min()
+        size = [lx, ly, 4.0 * (pts[:, 2].max() + 2.0 * r.max()) + 1.0]  # z: no wrap
+    pairs = cKDTree(pts, boxsize=size).query_pairs(2.0 * float(r.max()), output_type="ndarray")
+    if not len(pairs):
+        return
+    i, j = pairs[:, 0], pairs[:, 1]
+    d = pts[i] - pts[j]
+    if size is not None:
+        for axis in (0, 1):
+            d[:, axis] -= size[axis] * np.round(d[:, axis] / size[axis])
+    overlap = r[i] + r[j] - np.linalg.norm(d, axis=1)
+    rel = overlap / np.minimum(r[i], r[j])
+    bad = np.flatnonzero(rel > max_overlap)
+    if bad.size:
+        worst = bad[np.argsort(-rel[bad])][:5]
+        raise ConfigError(
+            f"invalid configuration:\n  sample.path: {bad.size} pair(s) of spheres overlap by "
+            f"more than run.max_overlap = {max_overlap:g} of the smaller radius (the run would "
+            "stop at its first step): " + "; ".join(
+                f"spheres {i[k]} and {j[k]} by {overlap[k]:.4g} ({rel[k]:.3g} of the radius)"
+                for k in worst) + " (rows of the file from 0)")
+
+
 def prepare(cfg: Config, rng: np.random.Generator | None = None):
     """Everything a run reads and checks before its state is built: the sample (from its
     file, an earlier run or the random insertion), the boundaries and the derived numbers.
@@ -222,6 +258,8 @@ def prepare(cfg: Config, rng: np.random.Generator | None = None):
     else:
         x, r, top = make_sample(cfg, rng)
         box = build_box(cfg, x, r, top)
+        if isinstance(cfg.sample, FileSample):
+            check_overlaps(x, r, box, cfg.run.max_overlap)
     derived = Derived.from_config(cfg, r, float(box[P.ZTOP] - box[P.ZBOT]))
     check_geometry(cfg, float(r.max()), derived.skin, derived.margin)
     return start, x, r, box, derived
