@@ -146,6 +146,7 @@ class Summary:
     status: str = "complete"
     cycles: list = field(default_factory=list)
     ends: list = field(default_factory=list)  # per finished phase: see Progress.ends
+    steps_run: int | None = None  # the steps of this call (a resumed run's, since its resume)
 
     @property
     def warnings(self) -> list[str]:
@@ -153,11 +154,14 @@ class Summary:
         return [e["warning"] for e in self.ends if e.get("warning")]
 
     def line(self) -> str:
-        rate = self.steps / self.wall_seconds if self.wall_seconds > 0 else float("nan")
+        done = self.steps if self.steps_run is None else self.steps_run
+        rate = done / self.wall_seconds if self.wall_seconds > 0 else float("nan")
         out = (f"{self.status}: {self.steps} steps, model time {self.model_time:.6g} s, "
                f"porosity {100 * self.porosity:.3f} %, wall stress {self.wall_stress:.6g} Pa, "
                f"coordination {self.coordination:.3f}, {self.wall_seconds:.1f} s wall "
-               f"({rate:.0f} steps/s)")
+               f"({rate:.0f} steps/s"
+               + ("" if done == self.steps else f" over the {done} steps since the resume")
+               + ")")
         if self.cycles:
             out += "; porosity after each cycle: " + ", ".join(
                 f"{100 * p:.3f}" for p in self.cycles) + " %"
@@ -422,6 +426,7 @@ class Simulation:
         self._last_ckpt_wall = wallclock.monotonic()
         self._stop = False
         start = wallclock.perf_counter()
+        first_step = self.state.step
         status = "complete"
         previous = self._catch_interrupt()
         try:
@@ -442,7 +447,8 @@ class Simulation:
             if writer is not None:
                 writer.close(status)
         st = self.state
-        return Summary(steps=st.step, model_time=st.time, porosity=obs.porosity(st),
+        return Summary(steps=st.step, steps_run=st.step - first_step, model_time=st.time,
+                       porosity=obs.porosity(st),
                        wall_stress=obs.wall_stress(st), coordination=obs.coordination(st),
                        wall_seconds=wallclock.perf_counter() - start, status=status,
                        cycles=list(self.progress.cycle_porosity),
