@@ -102,9 +102,13 @@ def test_sigkill_mid_phase_then_resume_is_bitwise_identical(reference, tmp_path)
     proc.wait()
     assert pr["phase_steps"] < 120000
     # on another thread count than the first run's (all cores): the same results
+    before = read_checkpoint(checkpoint_path(out)).state.step
     result = CliRunner().invoke(main, ["resume", str(out), "-q", "--threads", "1"])
     assert result.exit_code == 0, result.output
     assert_same_results(reference / "ref.h5", out)
+    # its speed counts the steps since the resume only
+    steps = int(ipsdem.read_results(out)["step"][-1])
+    assert f"over the {steps - before} steps since the resume" in result.output
 
 
 def test_a_crash_before_any_timed_checkpoint_resumes_from_the_built_sample(
@@ -125,21 +129,6 @@ def test_a_crash_before_any_timed_checkpoint_resumes_from_the_built_sample(
     assert ck.progress["progress"]["phase"] == 0 and ck.state.step == 0
     resume(out, progress=False)
     assert_same_results(reference / "ref.h5", out)
-
-
-def test_a_resumed_runs_speed_counts_only_its_own_steps(reference, tmp_path):
-    """The summary's steps/s of a resume divides the steps since the resume, not all."""
-    out = tmp_path / "stopped.h5"
-    proc = subprocess.Popen(cli("run", str(reference / "run.toml"), "-o", str(out), "-q"),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    pr = wait_for_checkpoint(checkpoint_path(out), proc)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    before = read_checkpoint(checkpoint_path(out)).state.step
-    summary = resume(out, progress=False)
-    assert summary.steps_run == summary.steps - before and before > 0
-    assert f"over the {summary.steps_run} steps since the resume" in summary.line()
-    assert pr["phase"] == 1
 
 
 def test_ctrl_c_writes_checkpoint_and_exits_cleanly(reference, tmp_path):
