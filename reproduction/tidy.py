@@ -1,12 +1,14 @@
 """Remove the checkpoints of complete runs from the record (their results are kept).
 
 ``python reproduction/tidy.py [--dry-run]``: a run whose results file says "complete" needs
-no checkpoint to continue, and a later ``ipsdem paper X -o reproduction/X`` skips it.
+no checkpoint to continue, and a later ``ipsdem paper X -o reproduction/X`` skips it.  The
+checkpoint of a sample that other runs start from (set D's) is an input and stays.
 """
 
 from __future__ import annotations
 
 import argparse
+import tomllib
 from pathlib import Path
 
 from ipsdem.io.results import ResultsError, read_results
@@ -14,9 +16,26 @@ from ipsdem.io.results import ResultsError, read_results
 HERE = Path(__file__).resolve().parent
 
 
+def sample_sources(root: Path) -> set[Path]:
+    """The checkpoints that runs start from (``[sample] source = "checkpoint"``): inputs of
+    the record, kept."""
+    keep = set()
+    for path in root.glob("*/configs/*.toml"):
+        sample = tomllib.loads(path.read_text()).get("sample", {})
+        if sample.get("source") == "checkpoint":
+            src = (path.parent / sample["path"]).resolve()
+            keep.add(src if src.name.endswith(".checkpoint.h5")
+                     else src.with_name(src.name.replace(".h5", ".checkpoint.h5")))
+    return keep
+
+
 def finished_checkpoints(root: Path) -> list[Path]:
+    """Checkpoints of complete runs that no other run starts from."""
+    keep = sample_sources(root)
     out = []
     for ck in sorted(root.glob("*/*.checkpoint.h5")):
+        if ck.resolve() in keep:
+            continue
         results = ck.with_name(ck.name.replace(".checkpoint.h5", ".h5"))
         try:
             if results.exists() and read_results(results).status == "complete":

@@ -102,10 +102,13 @@ def test_sigkill_mid_phase_then_resume_is_bitwise_identical(reference, tmp_path)
     proc.wait()
     assert pr["phase_steps"] < 120000
     # on another thread count than the first run's (all cores): the same results
-    before = read_checkpoint(checkpoint_path(out)).state.step
+    ck = read_checkpoint(checkpoint_path(out))
+    before, wall_before = ck.state.step, ck.progress["progress"]["wall_seconds"]
     result = CliRunner().invoke(main, ["resume", str(out), "-q", "--threads", "1"])
     assert result.exit_code == 0, result.output
     assert_same_results(reference / "ref.h5", out)
+    # the results file's wall time counts the killed call up to its checkpoint too
+    assert ipsdem.read_results(out).wall_seconds > wall_before > 0
     # its speed counts the steps since the resume only
     steps = int(ipsdem.read_results(out)["step"][-1])
     assert f"over the {steps - before} steps since the resume" in result.output

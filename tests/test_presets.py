@@ -112,6 +112,26 @@ def test_full_size_sets_run_two_samples_of_b_and_of_es_ends_and_keep_small_files
             assert r.config["output"]["snapshot_porosity"] == 0.005
 
 
+def test_a_sets_manifest_keeps_each_runs_wall_time_when_run_again(tmp_path):
+    """A run's wall time comes from its results file; a run found complete without one
+    keeps the earlier manifest's figure, not the seconds it took to skip it."""
+    import h5py
+
+    from ipsdem.experiments.paper import _wall
+    from ipsdem.sweep import CaseResult
+
+    path = tmp_path / "r.h5"
+    with h5py.File(path, "w") as h5:
+        h5.attrs["wall_seconds"] = 123.5
+    skip = CaseResult(name="r", action="skip", status="complete", results=path, seconds=0.01)
+    assert _wall(path, skip, 99.0) == 123.5
+    with h5py.File(path, "w") as h5:
+        h5.attrs["status"] = "complete"
+    assert _wall(path, skip, 99.0) == 99.0
+    ran = CaseResult(name="r", action="run", status="complete", results=path, seconds=42.0)
+    assert _wall(path, ran, 99.0) == 42.0
+
+
 def shrink(p, count):
     """The quick plan with fewer spheres, one sample of each setting and a short creep."""
     p.runs = [run for run in p.runs if run.params.get("seed", 1) == 1]

@@ -48,3 +48,26 @@ def test_the_readme_shows_the_table():
         assert table.markdown(json.loads(TABLE.read_text())) in text
     else:
         assert "No set has finished yet." in text
+
+
+def test_tidy_keeps_the_checkpoints_that_runs_start_from(tmp_path):
+    """A complete run's checkpoint goes, unless another run's sample is that checkpoint."""
+    import h5py
+
+    sys.path.insert(0, str(ROOT))
+    try:
+        import tidy
+    finally:
+        sys.path.remove(str(ROOT))
+    d = tmp_path / "D"
+    (d / "configs").mkdir(parents=True)
+    (d / "configs" / "D_friction=1.toml").write_text(
+        '[sample]\nsource = "checkpoint"\npath = "../D_sample.h5"\n')
+    for name in ("D_sample", "D_friction=1"):
+        with h5py.File(d / f"{name}.h5", "w") as h5:
+            h5.create_group("timeseries")
+            h5.create_group("snapshots")
+            h5.attrs.update(config="", ipsdem_version="0", phase_names=["a"],
+                            status="complete")
+        (d / f"{name}.checkpoint.h5").write_bytes(b"")
+    assert tidy.finished_checkpoints(tmp_path) == [d / "D_friction=1.checkpoint.h5"]

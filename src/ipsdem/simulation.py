@@ -191,6 +191,7 @@ class Progress:
     best_step: int = 0
     # per finished phase: {"phase": name, "ended_by": condition, "warning": text or absent}
     ends: list = field(default_factory=list)
+    wall_seconds: float = 0.0  # the run's wall time before the current call (its resumes)
 
 
 def _starting_state(cfg: Config) -> State:
@@ -319,11 +320,19 @@ class Simulation:
         self.scaling = Scaling(self.cfg, self.derived, st, restore=pr["scaling"])
         self.rng.bit_generator.state = pr["rng"]
 
+    def wall_seconds(self) -> float:
+        """The run's wall time so far, over all its calls."""
+        since = getattr(self, "_wall_start", None)
+        return self.progress.wall_seconds + (0.0 if since is None
+                                             else wallclock.perf_counter() - since)
+
     def progress_dict(self) -> dict:
+        progress = asdict(self.progress)
+        progress["wall_seconds"] = self.wall_seconds()
         return {
             "derived": asdict(self.derived),
             "h0": self.h0,
-            "progress": asdict(self.progress),
+            "progress": progress,
             "scaling": self.scaling.to_dict(),
             "rng": self.rng.bit_generator.state,
             "nsnap": self.writer.nsnap if getattr(self, "writer", None) is not None else 0,
@@ -425,7 +434,7 @@ class Simulation:
         self.ckpt = checkpoint_path(writer.path) if writer is not None else None
         self._last_ckpt_wall = wallclock.monotonic()
         self._stop = False
-        start = wallclock.perf_counter()
+        start = self._wall_start = wallclock.perf_counter()
         first_step = self.state.step
         status = "complete"
         previous = self._catch_interrupt()
@@ -445,7 +454,7 @@ class Simulation:
             if previous is not None:
                 signal.signal(signal.SIGINT, previous)
             if writer is not None:
-                writer.close(status)
+                writer.close(status, wall_seconds=self.wall_seconds())
         st = self.state
         return Summary(steps=st.step, steps_run=st.step - first_step, model_time=st.time,
                        porosity=obs.porosity(st),

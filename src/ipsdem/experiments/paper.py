@@ -50,6 +50,33 @@ def _steps(results: Path) -> int | None:
         return None
 
 
+def _earlier_walls(out_dir: Path) -> dict:
+    """The wall times of an earlier manifest of the set, by run name."""
+    try:
+        runs = json.loads((out_dir / "manifest.json").read_text())["runs"]
+        return {r["name"]: r.get("wall_seconds") for r in runs}
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+
+
+def _wall(results: Path, res, earlier: float | None) -> float:
+    """A run's wall time over all its calls: from its results file (``wall_seconds``),
+    else an earlier manifest's where this call only found it complete, else this call's."""
+    import h5py
+
+    try:
+        with h5py.File(results, "r", locking=False) as h5:
+            if "wall_seconds" in h5.attrs:
+                return float(h5.attrs["wall_seconds"])
+    except OSError:
+        pass
+    if res is None:
+        return 0.0
+    if res.action == "skip" and earlier:
+        return float(earlier)
+    return res.seconds
+
+
 def run_set(p: SetPlan, out_dir: Path, scheduler=None, workers=None,
             progress: bool = True) -> dict:
     """Run the set's runs (dependencies first); write and return the manifest."""
@@ -58,6 +85,7 @@ def run_set(p: SetPlan, out_dir: Path, scheduler=None, workers=None,
     out_dir.mkdir(parents=True, exist_ok=True)
     write_configs(p, out_dir)
     outcomes = {}
+    earlier = _earlier_walls(out_dir)
     waves = [[r for r in p.runs if r.depends_on is None],
              [r for r in p.runs if r.depends_on is not None]]
     for wave in waves:
@@ -79,7 +107,7 @@ def run_set(p: SetPlan, out_dir: Path, scheduler=None, workers=None,
             "params": r.params,
             "status": res.status if res is not None else "not run (its sample failed)",
             "error": res.error if res is not None else None,
-            "wall_seconds": res.seconds if res is not None else 0.0,
+            "wall_seconds": _wall(results, res, earlier.get(r.name)),
             "steps": _steps(results),
         })
     manifest = {"set": p.key, "quick": p.quick, "title": p.title, "runs": runs,

@@ -230,8 +230,9 @@ def set_d(quick: bool) -> SetPlan:
                              "until": {"settled": 1e-5, "steps": 100000}},
                             _creep(1e6, until)]
             plan.runs.append(RunSpec(f"D_friction={mu}{tag}", cfg,
-                                     {"friction": mu, "stress": 1e6, "count": count,
-                                      "seed": seed}, depends_on=f"D_sample{tag}"))
+                                     {"friction": mu, "stress": 1e6, "radius": 1.0,
+                                      "count": count, "seed": seed},
+                                     depends_on=f"D_sample{tag}"))
     return plan
 
 

@@ -4,7 +4,8 @@ Layout::
 
     /                       attrs: config (validated config, TOML), ipsdem_version,
                                    phase_names (one per [[phase]]), status,
-                                   phase_ends (JSON: what ended each finished phase)
+                                   phase_ends (JSON: what ended each finished phase),
+                                   wall_seconds (the run's, over all its calls)
     /timeseries/<name>      1-D datasets, one value per sample (see TIMESERIES)
     /snapshots/<n>          attrs: time, porosity, step, phase
         position, radius, velocity             (particles)
@@ -176,12 +177,16 @@ class ResultsWriter:
         self.h5.attrs["phase_ends"] = json.dumps(ends)
         self.h5.flush()
 
-    def close(self, status: str = "complete") -> None:
+    def close(self, status: str = "complete", wall_seconds: float | None = None) -> None:
+        """Write what waits, mark the file with ``status`` and, where given, the run's
+        wall time over all its calls (attribute ``wall_seconds``), and close it."""
         if self.h5.id.valid:
             try:
                 self.write_pending()
             finally:  # a file that cannot take the last samples is still closed, marked
                 self.h5.attrs["status"] = status
+                if wall_seconds is not None:
+                    self.h5.attrs["wall_seconds"] = float(wall_seconds)
                 self.h5.close()
 
     def __enter__(self):
@@ -207,6 +212,8 @@ class Results:
     #: per finished phase: {"phase", "ended_by", and "warning" where a safety limit ended it
     #: short of its goal}
     phase_ends: list[dict] = field(default_factory=list)
+    #: the run's wall time over all its calls (resumes included) [s]; None if not recorded
+    wall_seconds: float | None = None
 
     @property
     def warnings(self) -> list[str]:
@@ -269,6 +276,8 @@ def read_results(path: str | Path) -> Results:
             snapshots=snaps,
             cycles=cycles,
             phase_ends=json.loads(h5.attrs.get("phase_ends", "[]")),
+            wall_seconds=(float(h5.attrs["wall_seconds"]) if "wall_seconds" in h5.attrs
+                          else None),
         )
 
 
