@@ -117,19 +117,24 @@ def test_a_sets_manifest_keeps_each_runs_wall_time_when_run_again(tmp_path):
     keeps the earlier manifest's figure, not the seconds it took to skip it."""
     import h5py
 
-    from ipsdem.experiments.paper import _wall
+    from ipsdem.experiments.paper import _recorded, _wall
     from ipsdem.sweep import CaseResult
 
     path = tmp_path / "r.h5"
     with h5py.File(path, "w") as h5:
+        h5.create_dataset("timeseries/step", data=[0, 100, 250])
         h5.attrs["wall_seconds"] = 123.5
     skip = CaseResult(name="r", action="skip", status="complete", results=path, seconds=0.01)
-    assert _wall(path, skip, 99.0) == 123.5
+    assert _recorded(path) == (250, 123.5)
+    assert _wall(_recorded(path)[1], skip, 99.0) == 123.5
     with h5py.File(path, "w") as h5:
+        h5.create_dataset("timeseries/step", data=[0, 100, 250])
         h5.attrs["status"] = "complete"
-    assert _wall(path, skip, 99.0) == 99.0
+    assert _recorded(path) == (250, None)
+    assert _wall(_recorded(path)[1], skip, 99.0) == 99.0
     ran = CaseResult(name="r", action="run", status="complete", results=path, seconds=42.0)
-    assert _wall(path, ran, 99.0) == 42.0
+    assert _wall(_recorded(path)[1], ran, 99.0) == 42.0
+    assert _recorded(tmp_path / "missing.h5") == (None, None)
 
 
 def shrink(p, count):

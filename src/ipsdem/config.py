@@ -220,7 +220,6 @@ class PressureSolution(_Model):
         return 2.0 * math.pi if self.law == "diffusion" else 1.0
 
 
-
 # --- phases -----------------------------------------------------------------
 UNTIL_KEYS = ("time", "time_star", "steps", "strain", "porosity", "settled")
 

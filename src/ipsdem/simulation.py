@@ -34,7 +34,7 @@ from ipsdem.config import (
 )
 from ipsdem.engine import INFO_SERVO_COUNT, INFO_SERVO_ERR, INFO_SERVO_SUM
 from ipsdem.io.checkpoint import Checkpoint, checkpoint_path, write_checkpoint
-from ipsdem.io.results import TIMESERIES, ResultsError, ResultsWriter
+from ipsdem.io.results import TIMESERIES, ResultsError, ResultsWriter, phase_warnings
 from ipsdem.neighbors import MARGIN_OF_SKIN
 from ipsdem.sample import make_sample
 from ipsdem.scaling import Scaling
@@ -78,15 +78,15 @@ class Derived:
         m_min = float(sphere_mass(np.array([r.min()]), mat.density)[0])
         t_c = math.sqrt(m_min / k_max)  # paper section 3.2: t_c = sqrt(m_min / k)
         dt = cfg.run.dt if cfg.run.dt is not None else cfg.run.dt_factor * t_c
+        r_min = float(r.min())
         if not (math.isfinite(dt) and dt > 0.0 and math.isfinite(k_max * dt)
-                and k_max * dt > 0.0 and float(r.min()) ** 2 > 0.0):
+                and k_max * dt > 0.0 and r_min ** 2 > 0.0):
             raise ConfigError(
                 "invalid configuration:\n  the time step is not a usable number (dt = "
                 f"{dt:g} s from the smallest sphere's mass {m_min:g} kg, radius "
-                f"{float(r.min()):g} m, and the largest stiffness {k_max:g} N/m): give radii, "
+                f"{r_min:g} m, and the largest stiffness {k_max:g} N/m): give radii, "
                 "density and stiffnesses that floating point can hold (e.g. radii near 1 m, "
                 "as the paper scales them)")
-        r_min = float(r.min())
         r_mean = float(r.mean())
         skin = cfg.run.skin if cfg.run.skin is not None else 0.2 * r_min
         margin = (cfg.run.list_margin if cfg.run.list_margin is not None
@@ -151,7 +151,7 @@ class Summary:
     @property
     def warnings(self) -> list[str]:
         """The phases that ended on a safety limit short of their goal."""
-        return [e["warning"] for e in self.ends if e.get("warning")]
+        return phase_warnings(self.ends)
 
     def line(self) -> str:
         done = self.steps if self.steps_run is None else self.steps_run
@@ -503,8 +503,7 @@ class Simulation:
             return "time_star"
         if u.strain is not None and abs(pr.h_start - obs.height(st)) / pr.h_start >= u.strain:
             return "strain"
-        phi = obs.porosity(st)
-        if u.porosity is not None and phi <= u.porosity:
+        if u.porosity is not None and obs.porosity(st) <= u.porosity:
             return "porosity"
         if u.settled is not None and st.info[INFO_SERVO_ERR] < u.settled:
             return "settled"
@@ -512,6 +511,7 @@ class Simulation:
                 and phase.kind in ("load", "hold", "fixed"):
             # without pressure solution a sample under a constant load comes to rest: a
             # porosity or strain goal it has not reached by then it never reaches (derived)
+            phi = obs.porosity(st)
             if pr.best_porosity is None or phi < pr.best_porosity - STALL_POROSITY:
                 pr.best_porosity, pr.best_step = phi, steps
             elif steps - pr.best_step >= STALL_STEPS:
@@ -523,19 +523,18 @@ class Simulation:
         its goal."""
         st, u = self.state, phase.until
         end = {"phase": self.phase_names[k], "ended_by": reason}
-        goals = [] if u is None else [g for g in ("time_star", "strain", "porosity", "settled")
-                                       if getattr(u, g) is not None]
+        goals = "" if u is None else ", ".join(
+            f"{g} {getattr(u, g):g}" for g in ("time_star", "strain", "porosity", "settled")
+            if getattr(u, g) is not None)
         if reason == "stalled":
             end["warning"] = (
                 f"phase '{self.phase_names[k]}' stopped: the porosity stayed at "
                 f"{100 * obs.porosity(st):.3f} % for {STALL_STEPS} steps without pressure "
-                f"solution, short of its goal ("
-                + ", ".join(f"{g} {getattr(u, g):g}" for g in goals) + ")")
+                f"solution, short of its goal ({goals})")
         elif reason == "steps" and goals:
             end["warning"] = (
                 f"phase '{self.phase_names[k]}' ended on its step limit ({u.steps}) before its "
-                "goal (" + ", ".join(f"{g} {getattr(u, g):g}" for g in goals) + "); porosity "
-                f"{100 * obs.porosity(st):.3f} %")
+                f"goal ({goals}); porosity {100 * obs.porosity(st):.3f} %")
         return end
 
     def _cycle_step(self, k: int, phase: Phase) -> None:

@@ -39,15 +39,19 @@ def write_configs(p: SetPlan, out_dir: Path) -> list[Path]:
     return paths
 
 
-def _steps(results: Path) -> int | None:
+def _recorded(results: Path) -> tuple[int | None, float | None]:
+    """A results file's last step and its run's wall time over all its calls (None where
+    the file, or the attribute, is missing)."""
     import h5py
 
     try:
         with h5py.File(results, "r", locking=False) as h5:
             step = h5["timeseries"]["step"]
-            return int(step[-1]) if step.shape[0] else 0
+            wall = h5.attrs.get("wall_seconds")
+            return (int(step[-1]) if step.shape[0] else 0,
+                    None if wall is None else float(wall))
     except (OSError, KeyError):
-        return None
+        return None, None
 
 
 def _earlier_walls(out_dir: Path) -> dict:
@@ -59,17 +63,11 @@ def _earlier_walls(out_dir: Path) -> dict:
         return {}
 
 
-def _wall(results: Path, res, earlier: float | None) -> float:
-    """A run's wall time over all its calls: from its results file (``wall_seconds``),
-    else an earlier manifest's where this call only found it complete, else this call's."""
-    import h5py
-
-    try:
-        with h5py.File(results, "r", locking=False) as h5:
-            if "wall_seconds" in h5.attrs:
-                return float(h5.attrs["wall_seconds"])
-    except OSError:
-        pass
+def _wall(recorded: float | None, res, earlier: float | None) -> float:
+    """A run's wall time over all its calls: the one its results file recorded, else an
+    earlier manifest's where this call only found it complete, else this call's."""
+    if recorded is not None:
+        return recorded
     if res is None:
         return 0.0
     if res.action == "skip" and earlier:
@@ -101,14 +99,15 @@ def run_set(p: SetPlan, out_dir: Path, scheduler=None, workers=None,
     for r in p.runs:
         res = outcomes.get(r.name)
         results = out_dir / f"{r.name}.h5"
+        steps, wall = _recorded(results)
         runs.append({
             "name": r.name,
             "results": results.name,
             "params": r.params,
             "status": res.status if res is not None else "not run (its sample failed)",
             "error": res.error if res is not None else None,
-            "wall_seconds": _wall(results, res, earlier.get(r.name)),
-            "steps": _steps(results),
+            "wall_seconds": _wall(wall, res, earlier.get(r.name)),
+            "steps": steps,
         })
     manifest = {"set": p.key, "quick": p.quick, "title": p.title, "runs": runs,
                 "real": p.real, "written": time.strftime("%Y-%m-%d %H:%M:%S")}

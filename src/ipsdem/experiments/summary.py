@@ -804,13 +804,18 @@ def _summary_e(data: SetData):
     # one crossing per sample (seed) of the widest distribution against the narrowest
     wides = by_cv[cvs[-1]]
     vs = f"cv {_fmt(cvs[-1])} vs {_fmt(cvs[0])}"
-    rate_each = [_crossing_number("rate_crossover", "", *rate_cross(w), paper["rate_crossover"],
-                                  who_first(w, rate_cross(w)[1], rate_pair)) for w in wides]
+    rate_each, omega_each = [], []
+    for w in wides:
+        crossings, span = rate_cross(w)
+        rate_each.append(_crossing_number("rate_crossover", "", crossings, span,
+                                          paper["rate_crossover"],
+                                          who_first(w, span, rate_pair)))
+        crossings, span = omega_cross(w)
+        omega_each.append(_crossing_number("omega_crossover", "", crossings, span,
+                                           paper["omega_crossover"],
+                                           who_first(w, span, omega_curve)))
     out.append(_over_samples(rate_each, f"crossover porosity of the rate, {vs}",
                              note="the paper: about 32 %"))
-    omega_each = [_crossing_number("omega_crossover", "", *omega_cross(w),
-                                   paper["omega_crossover"],
-                                   who_first(w, omega_cross(w)[1], omega_curve)) for w in wides]
     out.append(_over_samples(omega_each, f"crossover porosity of omega, {vs}",
                              note="the paper: about 5 % below the rate's, i.e. about 27 %"))
     shifts = [number("crossover_shift", "", a["value"] - b["value"], paper["crossover_shift"],
@@ -919,10 +924,9 @@ def summarize(set_dir, *, data: SetData | None = None, write: bool = True) -> di
         data.notes.append(f"unknown set {data.set!r}: no numbers")
     target = PAPER.get(data.set, {}).get("final_porosity")
     if target is not None:
-        short = [r.name for r in data.usable if r.min_porosity > target + 1e-3]
+        short = [r for r in data.usable if r.min_porosity > target + 1e-3]
         # a run that got to its own end porosity (a quick set's) stopped where it was asked
-        early = [name for name in short
-                 if not next(r for r in data.usable if r.name == name).reached_goal]
+        early = [r.name for r in short if not r.reached_goal]
         if short:
             data.notes.append(f"{len(short)} of {len(data.usable)} runs stopped above the "
                               f"paper's final porosity of {100 * target:.0f} %"

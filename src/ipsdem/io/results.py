@@ -196,6 +196,11 @@ class ResultsWriter:
         self.close("complete" if exc_type is None else "failed")
 
 
+def phase_warnings(ends: list[dict]) -> list[str]:
+    """The warnings of the phases that ended on a safety limit short of their goal."""
+    return [e["warning"] for e in ends if e.get("warning")]
+
+
 @dataclass(repr=False)
 class Results:
     """A results file read into memory: ``res["porosity"]`` is a time series,
@@ -217,7 +222,7 @@ class Results:
 
     @property
     def warnings(self) -> list[str]:
-        return [e["warning"] for e in self.phase_ends if e.get("warning")]
+        return phase_warnings(self.phase_ends)
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
