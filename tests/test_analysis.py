@@ -26,8 +26,10 @@ from ipsdem.analysis import (
     rate_vs_porosity,
     real_rate_from_star,
     real_units_for_halite,
+    real_units_from_star,
     reference_stress,
     select_samples,
+    shared_bin_pdfs,
     smooth_log,
     snapshots_at_porosities,
     strain_from_porosity,
@@ -320,6 +322,28 @@ def test_snapshots_at_porosities_and_stress_pdfs(rng):
         assert np.sum(pdf.density * np.diff(pdf.edges)) == pytest.approx(1.0, abs=1e-12)
 
 
+def test_shared_bin_pdfs_percentile_and_errors(rng):
+    """The set summaries' binning: up to a percentile, and None for an unloaded snapshot."""
+    snaps = {0.35: random_snapshot(rng, scale=1.0), 0.30: random_snapshot(rng, scale=2.0),
+             0.25: None}
+    s_ref = reference_stress(snaps[0.35])
+    full = shared_bin_pdfs(snaps, s_ref, 30)
+    top = max(particle_stresses(s).max() for s in snaps.values() if s is not None) / s_ref
+    assert full[0.25] is None and full[0.30].edges[-1] == pytest.approx(top, rel=1e-12)
+    for key in (0.35, 0.30):  # as particle_stress_pdf on the same edges
+        np.testing.assert_array_equal(
+            full[key].density, particle_stress_pdf(snaps[key], s_ref, full[key].edges).density)
+    clipped = shared_bin_pdfs(snaps, s_ref, 30, percentile=99.5)
+    top = max(np.percentile(particle_stresses(s), 99.5) for s in snaps.values()
+              if s is not None) / s_ref
+    assert clipped[0.30].edges[-1] == pytest.approx(top, rel=1e-12)
+    assert 0.9 < np.sum(clipped[0.30].density * np.diff(clipped[0.30].edges)) < 1.0
+    unloaded = dict(random_snapshot(rng), normal_force=np.zeros((1200, 3)))
+    with pytest.raises(ValueError, match="load-bearing"):
+        shared_bin_pdfs({0.2: unloaded}, s_ref, 10)
+    assert shared_bin_pdfs({0.2: unloaded, **snaps}, s_ref, 10, errors="none")[0.2] is None
+
+
 def test_coordination_vs_porosity():
     res = make_results()
     phi, z = coordination_vs_porosity(res)
@@ -350,6 +374,19 @@ def test_real_units_for_halite_ratios_are_the_z_ratios():
         3.07, abs=0.01)
     with pytest.raises(ValueError, match="stress"):
         real_units_for_halite((phi, mean), temperature, r_real)
+
+
+def test_real_units_from_star_is_real_units_for_halite_without_its_checks():
+    phi, star = np.linspace(0.37, 0.30, 8), np.geomspace(1e-3, 1e-4, 8)
+    checked = real_units_for_halite((phi, star), 313.15, 31.5e-6, stress=1.08e6)
+    plain = real_units_from_star(phi, star, 1.08e6, 31.5e-6, 313.15)
+    assert list(plain) == list(checked) == ["low", "mean", "high"]
+    for est in plain:
+        np.testing.assert_array_equal(plain[est][1], checked[est][1])
+    # an unknown stress: NaN rates where real_units_for_halite raises
+    assert np.all(np.isnan(real_units_from_star(phi, star, math.nan, 31.5e-6, 313.15)["mean"][1]))
+    with pytest.raises(ValueError, match="stress"):
+        real_units_for_halite((phi, star), 313.15, 31.5e-6, stress=math.nan)
 
 
 def test_analytical_curve_low_mean_high():

@@ -338,3 +338,147 @@ def test_a_run_from_a_creeping_state_keeps_the_top_planes_motion(tmp_path):
     steady = np.abs(ref[-300:-270] / 1e6 - 1).max()  # the same 300 steps of the reference
     assert first[False] <= 1.05 * steady and steady < 0.01
     assert first[True] > 0.05
+
+
+def _finished(tmp_path, name="done.h5"):
+    """A finished run (snapshots at 10,000 steps and each phase's end) and a copy of its
+    results file as it was written."""
+    out = tmp_path / name
+    Simulation(loads_config(RUN.format(steps=12000))).run(out, progress=False)
+    original = tmp_path / ("original-" + name)
+    original.write_bytes(out.read_bytes())
+    return out, ipsdem.read_results(original)
+
+
+def _same_series_and_ends(res, orig):
+    assert res.status == "complete" and set(res.timeseries) == set(orig.timeseries)
+    for name in orig.timeseries:
+        assert np.array_equal(res[name], orig[name], equal_nan=True), name
+    assert res.phase_ends == orig.phase_ends and res.config == orig.config
+
+
+def _same_snapshot(a, b):
+    assert set(a) == set(b)
+    for name, value in a.items():
+        assert np.array_equal(value, b[name]), name
+
+
+@pytest.mark.parametrize("damage", ["truncated", "deleted", "garbled"])
+def test_a_finished_run_whose_results_file_is_damaged_is_rebuilt_from_its_checkpoint(
+        tmp_path, damage):
+    """The final checkpoint holds every sample, what ended each phase and the final state:
+    `ipsdem resume` rebuilds the time series exactly and the last snapshot (the end of the
+    last phase) from the state, and says which snapshots it could not recover."""
+    out, orig = _finished(tmp_path)
+    assert len(orig.snapshots) >= 3
+    if damage == "truncated":
+        out.write_bytes(out.read_bytes()[:3000])
+    elif damage == "deleted":
+        out.unlink()
+    else:  # the signature kept, the superblock overwritten
+        data = bytearray(out.read_bytes())
+        data[8:4000] = b"\xff" * 3992
+        out.write_bytes(bytes(data))
+    result = CliRunner().invoke(main, ["resume", str(out), "-q"])
+    assert result.exit_code == 0, result.output
+    assert "complete (results rebuilt from the checkpoint)" in result.stdout
+    why = {"truncated": "unreadable (truncated file)", "deleted": "is missing",
+           "garbled": "unreadable"}[damage]
+    assert why in result.stdout
+    lost = len(orig.snapshots) - 1
+    assert f"{lost} snapshot(s) could not be recovered" in result.stdout
+    assert "the last snapshot (the end of the run) made again" in result.stdout
+    res = ipsdem.read_results(out)
+    _same_series_and_ends(res, orig)
+    assert len(res.snapshots) == 1
+    _same_snapshot(res.snapshots[0], orig.snapshots[-1])
+    # the run's wall time, as the final checkpoint has it (written just before the file
+    # was closed)
+    assert 0 < res.wall_seconds <= orig.wall_seconds
+    # whole again: nothing more to do
+    again = CliRunner().invoke(main, ["resume", str(out), "-q"])
+    assert again.exit_code == 1 and "already complete" in again.output
+
+
+def test_a_finished_run_left_unclosed_or_short_is_rebuilt_whole(tmp_path):
+    """A results file left 'running' (killed after the final checkpoint, before it was
+    closed) or missing samples gets everything back, its snapshots copied."""
+    out, orig = _finished(tmp_path)
+    with h5py.File(out, "a") as h5:
+        h5.attrs["status"] = "running"
+    summary = resume(out, progress=False)
+    assert summary.rebuilt and summary.status == "complete" and summary.steps_run == 0
+    assert "was left 'running'" in summary.notes[0]
+    assert f"its {len(orig.snapshots)} snapshot(s) copied" in summary.notes[0]
+    res = ipsdem.read_results(out)
+    _same_series_and_ends(res, orig)
+    assert len(res.snapshots) == len(orig.snapshots)
+    for a, b in zip(res.snapshots, orig.snapshots):
+        _same_snapshot(a, b)
+    with h5py.File(out, "a") as h5:
+        for name in list(h5["timeseries"]):
+            data = h5["timeseries"][name][()]
+            del h5["timeseries"][name]
+            h5["timeseries"][name] = data[:-5]
+    summary = resume(out, progress=False)
+    n = len(orig["time"])
+    assert f"holds {n - 5} of the run's {n} samples" in summary.notes[0]
+    _same_series_and_ends(ipsdem.read_results(out), orig)
+
+
+def test_resume_refuses_a_file_that_is_not_a_results_file_and_leaves_it(tmp_path):
+    """A text file (the configuration given by mistake, with the run's checkpoint beside
+    it), another program's HDF5 file, a checkpoint: each is named for what it is, not as
+    a run without a checkpoint, and none is replaced."""
+    config = tmp_path / "run.toml"
+    config.write_text(RUN.format(steps=100))
+    ran = CliRunner().invoke(main, ["run", str(config), "-q"])  # writes run.h5 beside it
+    assert ran.exit_code == 0, ran.output
+    assert checkpoint_path(config).exists()  # run.checkpoint.h5: what run.toml maps to
+    foreign = tmp_path / "other.h5"
+    with h5py.File(foreign, "w") as h5:
+        h5["data"] = np.arange(3)
+    cases = [(config, "is not an ipsdem results file (not an HDF5 file)"),
+             (foreign, "is not an ipsdem results file (an HDF5 file without the layout"),
+             (checkpoint_path(config), f"resume its run with 'ipsdem resume "
+                                       f"{tmp_path / 'run.h5'}'")]
+    for path, words in cases:
+        before = path.read_bytes()
+        result = CliRunner().invoke(main, ["resume", str(path), "-q"])
+        assert result.exit_code == 1 and isinstance(result.exception, SystemExit)
+        assert words in result.output and "no checkpoint" not in result.output
+        assert path.read_bytes() == before
+    missing = CliRunner().invoke(main, ["resume", str(tmp_path / "nosuch.h5")])
+    assert missing.exit_code == 1 and "no results file" in missing.output
+
+
+def test_a_blow_up_names_the_checkpoint_only_where_one_is_on_disk(tmp_path, monkeypatch):
+    from ipsdem.sweep import _error_message
+
+    config = tmp_path / "b.toml"
+    config.write_text(RUN.format(steps=10).replace("""[[phase]]
+kind = "hold"
+stress = 1e6
+pressure_solution = true
+until = { steps = 10 }""", """[[phase]]
+kind = "move"
+velocity = -2000.0
+until = { steps = 5000 }"""))
+    out = tmp_path / "b.h5"
+    result = CliRunner().invoke(main, ["run", str(config), "-o", str(out), "-q"])
+    assert result.exit_code == 1 and "numerical blow-up" in result.output
+    assert f"the last good checkpoint {checkpoint_path(out)} is kept" in result.output
+    blown = BlowUpError("numerical blow-up at step 9", step=9, particle=0)
+    assert "the last good checkpoint b.checkpoint.h5 is kept" in _error_message(blown, out)
+    # a checkpoint that could not be written (or was removed): the message does not
+    # promise one
+    checkpoint_path(out).unlink()
+    monkeypatch.setattr(Simulation, "checkpoint", lambda self: None)
+    result = CliRunner().invoke(main, ["run", str(config), "-o", str(out), "-q",
+                                       "--overwrite"])
+    assert result.exit_code == 1 and "numerical blow-up" in result.output
+    assert not checkpoint_path(out).exists()
+    assert "last good checkpoint" not in result.output
+    assert f"results so far are in {out}; there is no checkpoint" in result.output
+    message = _error_message(blown, out)
+    assert "last good checkpoint" not in message and "there is no checkpoint" in message

@@ -196,3 +196,32 @@ def test_dt_and_dt_factor_are_not_both_given():
     assert "give dt" in error_of(data) and "not both" in error_of(data)
     cfg = parse_config(with_value(("run", "dt"), 1e-5))  # and its saved form reloads
     assert loads_config(cfg.to_toml()).run.dt == 1e-5
+
+
+@pytest.mark.parametrize("path", [("material", "normal_stiffness"),
+                                  ("material", "shear_stiffness"), ("walls", "stiffness"),
+                                  ("walls", "shear_stiffness"),
+                                  ("phase", 0, "normal_stiffness"),
+                                  ("phase", 0, "shear_stiffness")])
+def test_an_absurd_stiffness_is_rejected_with_its_range(path):
+    """1e300 N/m ran 'complete' to a model time of 1.9e-147 s; every stiffness must lie
+    in [1e-3, 1e16] N/m, which holds the paper's 2.65e9 (every preset's)."""
+    from ipsdem.experiments.presets import K
+
+    key = ".".join(f"[{k}]" if isinstance(k, int) else k for k in path).replace(".[", "[")
+    for value in (1e300, 1e17, 1e-4, 1e-300):
+        msg = error_of(with_value(path, value))
+        assert f"{key}: Value error, must lie in [0.001, 1e+16] N/m" in msg, msg
+        assert f"(got {value!r})" in msg
+    for value in (1e-3, K, 1e16):
+        cfg = parse_config(with_value(path, value))
+        node = cfg
+        for k in path:
+            node = node[k] if isinstance(k, int) else getattr(node, k)
+        assert node == value
+
+
+def test_a_time_step_factor_that_makes_the_step_absurd_is_rejected():
+    msg = error_of(with_value(("run", "dt_factor"), 1e-300))
+    assert "run.dt_factor: Input should be greater than or equal to 0.000001 (got 1e-300)" in msg
+    assert parse_config(with_value(("run", "dt_factor"), 1e-6)).run.dt_factor == 1e-6

@@ -6,7 +6,7 @@ documented steps (no code carried over): the shear displacement is incremented b
 relative tangential velocity of the contact points at the spheres' radii, then rotated
 into the new tangent plane, then the force ``-kt shear`` is capped at ``mu Fn`` with the
 displacement rescaled; the torques are ``-r_i n x Ft`` and ``-r_j n x Ft``.
-``benchmarks/lammps_match.py`` compares whole runs with LAMMPS itself.
+``studies/lammps_match.py`` compares whole runs with LAMMPS itself.
 """
 
 from __future__ import annotations
@@ -54,7 +54,8 @@ vec = st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).map(np.array)
 def test_radius_contact_point_is_lammps_gran_hooke_history(direction, overlap, ri, rj, u, wi,
                                                            wj, shear, mu):
     """Three steps of a pair, the history carried: forces, torques and the spring agree
-    with the reference to 1e-12 relative (the same operations, other rounding)."""
+    with the reference to 1e-12 relative, or the rounding of the overlap where that is
+    more (the same operations, other rounding)."""
     if np.linalg.norm(direction) < 1e-3:
         direction = np.array([0.0, 0.0, 1.0])
     n = direction / np.linalg.norm(direction)
@@ -69,11 +70,14 @@ def test_radius_contact_point_is_lammps_gran_hooke_history(direction, overlap, r
         li, lj = out[8], out[9]
         cross = np.array(out[5:8])
         scale = max(np.abs(force).max(), 1.0)
-        assert out[1] == pytest.approx(fn, rel=1e-12)
-        np.testing.assert_allclose(out[2:5], force, rtol=0, atol=1e-12 * scale)
+        # the overlap r_i + r_j - |d| loses a few ulps of r_i + r_j, relative to the
+        # overlap: at 1e-4 that is some 1e-11 of the normal force, whichever code rounds
+        tol = 1e-12 + 8 * np.finfo(float).eps * (ri + rj) / (ri + rj - np.linalg.norm(d))
+        assert out[1] == pytest.approx(fn, rel=tol)
+        np.testing.assert_allclose(out[2:5], force, rtol=0, atol=tol * scale)
         # the engine's torque parts: torque_i = -l_i (n x Ft), torque_j = -l_j (n x Ft)
-        np.testing.assert_allclose(-li * cross, ti, rtol=0, atol=1e-12 * scale * ri)
-        np.testing.assert_allclose(-lj * cross, tj, rtol=0, atol=1e-12 * scale * rj)
+        np.testing.assert_allclose(-li * cross, ti, rtol=0, atol=tol * scale * ri)
+        np.testing.assert_allclose(-lj * cross, tj, rtol=0, atol=tol * scale * rj)
         # relative to the largest spring one step can make (below it, rounding)
         reach = dt * (np.linalg.norm(u) + (ri + rj) * (np.linalg.norm(wi) + np.linalg.norm(wj)))
         np.testing.assert_allclose(out[11:14], s_ref, rtol=0,

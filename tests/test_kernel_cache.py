@@ -16,11 +16,13 @@ from ipsdem import engine, forces, kernel_cache
 # inlines the normal law of contact/normal.py; and whether it came from the cache
 PROBE = """
 import json, ipsdem
+from ipsdem import kernel_cache
 from ipsdem.forces import wall_force
+before = kernel_cache.cached(wall_force)
 out = wall_force(0.999, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
                  0.0, 0.0, 0.0, 0.0, 1e6, 1e6, 0.5, 0, 0.0, 0.0, 1e-3, False, False,
                  False)
-print(json.dumps({"file": ipsdem.__file__, "fn": out[0],
+print(json.dumps({"file": ipsdem.__file__, "fn": out[0], "cached": before,
                   "hits": sum(wall_force.stats.cache_hits.values()),
                   "misses": sum(wall_force.stats.cache_misses.values())}))
 """
@@ -44,13 +46,15 @@ def test_an_edit_of_an_inlined_law_recompiles_the_kernel_that_inlines_it(tmp_pat
     assert first["misses"] == 1 and abs(first["fn"] - 1e3) < 1e-6
     again = _probe(tmp_path)
     assert again["hits"] == 1 and again["misses"] == 0 and again["fn"] == first["fn"]
+    # kernel_cache.cached tells beforehand which of the two calls compiles
+    assert first["cached"] is False and again["cached"] is True
 
     law = copy / "contact" / "normal.py"
     text = law.read_text()
     assert "return kn * elastic" in text
     law.write_text(text.replace("return kn * elastic", "return 2.0 * kn * elastic"))
     edited = _probe(tmp_path)
-    assert edited["misses"] == 1 and edited["hits"] == 0
+    assert edited["misses"] == 1 and edited["hits"] == 0 and edited["cached"] is False
     assert edited["fn"] == 2.0 * first["fn"]
 
 
@@ -88,3 +92,33 @@ def test_the_package_kernels_use_the_stamped_locator_and_others_do_not():
     outside_kernel = njit(cache=True)(outside)
     assert not isinstance(outside_kernel._cache._impl._locator, kernel_cache._PackageStamped)
     assert ipsdem.kernel_cache is kernel_cache
+
+
+def test_the_compile_clock_counts_compiling_and_cache_loads_of_its_thread_only():
+    """Numba's compiler time while entered (a compile here), not the time around it, nor
+    a compile in another thread."""
+    import threading
+    import time
+
+    from numba import njit
+
+    clock = kernel_cache.CompileClock()
+    t0 = time.perf_counter()
+    with clock:
+        time.sleep(0.3)
+        njit(lambda a: a + 1)(1)  # new function: compiled
+    elapsed = time.perf_counter() - t0
+    assert clock.compiled and 0.0 < clock.seconds <= elapsed - 0.3  # the sleep is not in it
+    compiled = clock.seconds
+    outside = njit(lambda a: a + 2)
+    outside(1)  # not entered: not counted
+    with clock:
+        time.sleep(0.3)
+        worker = threading.Thread(target=lambda: njit(lambda a: a + 3)(1))
+        worker.start()
+        worker.join()
+    assert clock.seconds == compiled
+    fresh = kernel_cache.CompileClock()
+    with fresh:
+        time.sleep(0.3)
+    assert fresh.seconds == 0.0 and not fresh.compiled

@@ -31,6 +31,29 @@ def test_configs_only_writes_valid_configs(tmp_path, key, quick):
         assert cfg.phase[-1].pressure_solution or cfg.phase[-1].kind == "load"
 
 
+def test_the_papers_values_have_one_source():
+    """The summaries, the analysis defaults, the figures and the presets read the paper's
+    values from ipsdem.experiments.paper_values."""
+    from ipsdem.analysis import fits, statistics
+    from ipsdem.experiments import paper_values as pv
+    from ipsdem.experiments import summary
+    from ipsdem.plotting import figures
+
+    assert summary.PAPER is pv.PAPER and figures.PAPER is pv.PAPER
+    assert summary.SET_A_REAL is pv.SET_A_REAL
+    assert fits.FIT_POROSITY == pv.PAPER["B"]["porosity"] == pv.PAPER["C"]["porosity"]
+    assert fits.FRICTION_POROSITIES is pv.FRICTION_POROSITIES
+    assert statistics.PDF_POROSITIES is pv.PDF_POROSITIES
+    assert statistics.REFERENCE_POROSITY is pv.REFERENCE_POROSITY
+    assert plan("A").real == pv.SET_A_REAL
+    assert plan("A").runs[0].config["pressure_solution"]["real"] == pv.SET_A_REAL
+    for key in "ABCE":  # full size: to the paper's end porosity
+        for run in plan(key).runs:
+            assert run.config["phase"][-1]["until"]["porosity"] == pv.PAPER[key][
+                "final_porosity"]
+    assert "1.004 +- 0.001 at 30.5 %" in figures.CAPTIONS["fig3"]
+
+
 def test_quick_presets_run_to_the_papers_porosities():
     """The quick sets end where the paper reads its numbers (B, C 30 %, D 28 %, E 25 %,
     A 30 %), with a step limit so that every run ends; B, C and E run two samples, D
@@ -71,7 +94,7 @@ def test_presets_put_the_contact_point_where_the_papers_code_did():
 
 
 def test_presets_follow_the_paper():
-    """Particle numbers, stresses, radii and frictions of physics.md section 5."""
+    """Particle numbers, stresses, radii and frictions of the paper's sets (docs/model.md 9.3)."""
     b = plan("B")
     assert {r.params["stress"] for r in b.runs} == {1e5, 1.8e5, 3.2e5, 5.6e5, 1e6}
     assert {r.params["friction"] for r in b.runs} == {0.01, 0.6}

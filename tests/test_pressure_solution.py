@@ -1,4 +1,4 @@
-"""Pressure solution against exact solutions (physics.md section 7)."""
+"""Pressure solution against exact solutions (docs/model.md 10)."""
 
 import math
 
@@ -389,7 +389,7 @@ temperature = 313.15
     t_ps = res["time"][on] - res["time"][on][0]
     z_real = z_from_material("halite", 313.15)
     factor = (1e-13 / 1.0**3) / (z_real / 31.5e-6**3)  # real seconds per model second
-    # physics.md: real rates are model rates x 3.07 for the paper's Z_d = 9.58e-27
+    # docs/model.md 7.1: real rates are model rates x 3.07 for the paper's Z_d = 9.58e-27
     assert 1 / factor == pytest.approx(3.07 * z_real / 9.58e-27, rel=2e-3)
     np.testing.assert_allclose(res["time_star"][on] - res["time_star"][on][0],
                                t_ps * 1e-13 * 1.08e6, rtol=1e-9)

@@ -137,11 +137,30 @@ def test_bad_config_fails_before_work(tmp_path):
     assert not out.exists()
 
 
-def test_unwritable_output_is_a_clear_error(small_config, tmp_path):
+def test_unwritable_output_is_a_clear_error(small_config, tmp_path, monkeypatch):
+    """A results path under a regular file (which fails as root too): one line that names
+    the path and why, no h5py internals, before the sample is built and the kernels are
+    compiled."""
+    from ipsdem import simulation
+    from ipsdem.io.results import ResultsWriter
+
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    result = CliRunner().invoke(main, ["run", str(small_config), "-o", str(blocker / "r.h5")])
-    assert result.exit_code != 0 and "cannot write results" in result.output
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the sample was built before the output path was checked")
+
+    monkeypatch.setattr(simulation, "prepare", no_work)
+    for target in (blocker / "r.h5", blocker / "sub" / "r.h5"):
+        result = CliRunner().invoke(main, ["run", str(small_config), "-o", str(target)])
+        assert result.exit_code == 1 and isinstance(result.exception, SystemExit)
+        assert result.output == (f"Error: cannot write results to {target}: {blocker} is a "
+                                 "file, not a folder\n")
+    # and where the writer itself meets it (a resume, a sweep)
+    with pytest.raises(ResultsError) as info:
+        ResultsWriter(blocker / "r.h5", "", ["p"])
+    assert str(info.value) == (f"cannot write results to {blocker / 'r.h5'}: {blocker} is a "
+                               "file, not a folder")
 
 
 def test_reading_a_non_results_file_is_a_clear_error(tmp_path):
@@ -149,6 +168,15 @@ def test_reading_a_non_results_file_is_a_clear_error(tmp_path):
     path.write_bytes(b"not hdf5")
     with pytest.raises(ResultsError, match="cannot read results file"):
         ipsdem.read_results(path)
+    # in words, not h5py's internals ('errno = 2, ..., flags = 0, o_flags = 0')
+    for name, content, why in (("junk.h5", b"not hdf5", "not an HDF5 file"),
+                               ("nosuch.h5", None, "it does not exist"),
+                               ("empty.h5", b"", "an empty file")):
+        if content is not None:
+            (tmp_path / name).write_bytes(content)
+        with pytest.raises(ResultsError) as info:
+            ipsdem.read_results(tmp_path / name)
+        assert str(info.value) == f"cannot read results file {tmp_path / name}: {why}"
 
 
 def test_example_check_and_help():
@@ -299,6 +327,13 @@ BAD_BEFORE_RUN = [
     ("cylinder", "domain.radius"),
     ("top", "domain.top"),
     ("margin", "list_margin"),
+    # an absurd stiffness or time step (1e300 N/m ran 'complete' to 1.9e-147 s)
+    ("[material]\nnormal_stiffness = 1e300", "material.normal_stiffness"),
+    ("[walls]\nstiffness = 1e-300", "walls.stiffness"),
+    ("[run]\ndt = 1.0", "run.dt"),
+    ("[run]\ndt = 1e-300", "run.dt"),
+    # a sphere of the file far outside the periodic box (it would be wrapped in silence)
+    ("outside", "sample.path"),
 ]
 
 
@@ -313,6 +348,15 @@ def test_check_refuses_what_run_would_refuse(tmp_path, change, key):
         text = text.replace('lateral = "periodic"', 'lateral = "periodic"\nbottom = 5.0\ntop = 1.0')
     elif change == "margin":
         text += "\n[run]\nskin = 0.1\nlist_margin = 0.5\n"
+    elif change.startswith("[material]"):
+        text = text.replace("[material]", change)
+    elif change.startswith(("[walls]", "[run]")):
+        text += "\n" + change + "\n"
+    elif change == "outside":
+        (tmp_path / "s.csv").write_text("x,y,z,r\n1,1,1,1\n50,2,1,1\n")
+        head, rest = text.split("[domain]", 1)
+        text = ('[sample]\nsource = "file"\npath = "s.csv"\n\n[domain]'
+                + rest.replace('lateral = "periodic"', 'lateral = "periodic"\nsize = [6.0, 6.0]'))
     else:
         head, rest = text.split("[domain]", 1)
         text = change + "\n\n[domain]" + rest
@@ -324,3 +368,114 @@ def test_check_refuses_what_run_would_refuse(tmp_path, change, key):
         assert result.exit_code != 0, (command, result.output)
         assert isinstance(result.exception, SystemExit), result.exception  # no traceback
         assert key in result.output, result.output
+
+
+def test_a_run_without_its_kernels_cached_says_once_that_it_compiles_them(
+        small_config, tmp_path, monkeypatch):
+    """Only where numba's cache lacks a kernel the run needs (here: made to lack them
+    all), once, on standard error; not with -q, not where they are cached (in this
+    process they are compiled already)."""
+    from ipsdem import simulation
+
+    runner = CliRunner()
+    out = tmp_path / "o.h5"
+    cached = runner.invoke(main, ["run", str(small_config), "-o", str(out), "--overwrite"])
+    assert cached.exit_code == 0, cached.output
+    assert "compiling the kernels" not in cached.output
+    asked = []
+
+    def not_cached(kernel):
+        asked.append(kernel)
+        return False
+
+    # a run cut short at its start, to resume (its kernels compile in its first step)
+    cut = tmp_path / "cut.h5"
+
+    def crash(self, k, progress):
+        raise RuntimeError("the machine went down")
+
+    with monkeypatch.context() as m:
+        m.setattr(Simulation, "run_phase", crash)
+        with pytest.raises(RuntimeError):
+            Simulation(loads_config(small_config.read_text())).run(cut, progress=False)
+
+    monkeypatch.setattr(simulation, "cached", not_cached)
+    for command in (["run", str(small_config), "-o", str(out), "--overwrite"],
+                    ["resume", str(cut)]):
+        result = runner.invoke(main, command)
+        assert result.exit_code == 0, result.output
+        assert result.stderr.count("compiling the kernels (once, about a minute") == 1, \
+            result.output
+        assert "compiling" not in result.stdout
+    assert "advance_serial" in {k.py_func.__name__ for k in asked}  # the step loop's
+    quiet = runner.invoke(main, ["run", str(small_config), "-o", str(out), "--overwrite",
+                                 "-q"])
+    assert quiet.exit_code == 0 and "compiling" not in quiet.output
+    # rebuilding a finished run's results takes no step: nothing to compile, nothing said
+    out.unlink()
+    rebuilt = runner.invoke(main, ["resume", str(out)])
+    assert rebuilt.exit_code == 0 and "rebuilt" in rebuilt.stdout
+    assert "compiling" not in rebuilt.output
+
+
+def test_the_summary_gives_the_kernels_time_apart_from_the_steps():
+    from ipsdem.simulation import Summary
+
+    base = dict(steps=10000, model_time=1.0, porosity=0.4, wall_stress=1e6,
+                coordination=4.0, wall_seconds=2.0)
+    compiled = Summary(**base, kernel_seconds=61.04, kernels_compiled=True).line()
+    assert "2.0 s wall (5000 steps/s)" in compiled  # the steps' time alone
+    assert "kernels compiled in 61.0 s (apart from the wall time)" in compiled
+    loaded = Summary(**base, kernel_seconds=0.8).line()
+    assert "kernels loaded from the cache in 0.8 s" in loaded
+    assert "kernels" not in Summary(**base, kernel_seconds=0.01).line()  # in memory
+
+
+def test_check_shows_each_phase_with_the_keys_of_its_kind_at_their_values(tmp_path):
+    """A settle phase its gravity, damping and tolerance defaults, a cycle phase its own;
+    no cycle-only key in the others; the values a phase takes from [material] and
+    [walls]; and the printout reads back as the same run."""
+    import tomllib
+
+    from ipsdem.config import effective_phase
+
+    text = lattice_config(nx=3, ny=3, nz=3, friction=0.3).replace('''[[phase]]
+name = "load"''', '''[walls]
+friction = 0.2
+
+[[phase]]
+kind = "settle"
+
+[[phase]]
+kind = "cycle"
+stress = 1e5
+max_cycles = 2
+
+[[phase]]
+kind = "move"
+velocity = -0.01
+until = { steps = 10 }
+
+[[phase]]
+name = "load"''').replace("damping = 0.1\n", "damping = 0.1\nnormal_stiffness = 1e9\n")
+    path = tmp_path / "phases.toml"
+    path.write_text(text)
+    result = CliRunner().invoke(main, ["check", str(path)])
+    assert result.exit_code == 0, result.output
+    settle, cycle, move, load = tomllib.loads(result.output)["phase"]
+    cycle_only = {"low", "high", "max_cycles", "settle_tolerance"}
+    assert settle["name"] == "0:settle" and settle["gravity"] == 9.81
+    assert settle["damping"] == 0.1 and settle["tolerance"] == 1e-5
+    assert not cycle_only & set(settle) and "approach" not in settle and "stress" not in settle
+    assert cycle["tolerance"] == 1e-3 and cycle["gravity"] == 0.0 and cycle["damping"] == 0.0
+    assert cycle_only <= set(cycle) and cycle["max_cycles"] == 2 and cycle["approach"] is True
+    assert not cycle_only & set(move) and "tolerance" not in move and move["velocity"] == -0.01
+    assert not cycle_only & set(load) and "tolerance" not in load and "velocity" not in load
+    for phase in (settle, cycle, move, load):
+        assert phase["friction"] == 0.3 and phase["wall_friction"] == 0.2
+        assert phase["shear_stiffness"] == phase["normal_stiffness"]
+    assert load["normal_stiffness"] == 1e9 and settle["normal_stiffness"] == 2.65e9
+    original, shown = loads_config(text), loads_config(result.output)
+    assert [effective_phase(shown, k) for k in range(4)] == \
+        [effective_phase(original, k) for k in range(4)]
+    assert shown.model_copy(update={"phase": original.phase}) == original

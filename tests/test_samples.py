@@ -170,3 +170,32 @@ def test_docs_examples_are_valid():
     assert len(blocks) >= 2
     for block in blocks:
         loads_config(block)
+
+
+def test_a_file_sphere_outside_the_periodic_box_is_named_before_the_first_step(tmp_path):
+    """x = 50 in a box 6 wide would be wrapped to x = 2 without a word: an error naming the
+    sphere and its position.  Within its radius of the box a centre is the image of a
+    sphere that straddles the boundary, and is wrapped."""
+    path = tmp_path / "s.csv"
+    text = """
+[sample]
+source = "file"
+path = "{path}"
+[domain]
+lateral = "periodic"
+size = [6.0, 6.0]
+[[phase]]
+kind = "fixed"
+until = {{ steps = 1 }}
+""".format(path=path)
+    path.write_text("x,y,z,r\n1,1,1,1\n50,2,1,1\n3,-1.5,4,1\n3,3,7,1\n")
+    with pytest.raises(ConfigError) as info:
+        Simulation(loads_config(text))
+    msg = str(info.value)
+    assert "sample.path: 2 sphere(s) lie outside the periodic box [0, 6) x [0, 6)" in msg
+    assert "sphere 1 at (50, 2, 1)" in msg and "sphere 2 at (3, -1.5, 4)" in msg
+    assert "sphere 0" not in msg and "sphere 3" not in msg
+    # straddling the boundary at x = 0 and at y = 6: accepted, and wrapped into the box
+    path.write_text("x,y,z,r\n-0.5,1,1,1\n3,6.9,1,1\n")
+    sim = Simulation(loads_config(text))
+    np.testing.assert_allclose(sim.state.by_id(sim.state.x)[:, :2], [[5.5, 1.0], [3.0, 0.9]])

@@ -70,6 +70,7 @@ def example_text(name: str) -> str:
 
 def _guarded(work, output: Path):
     """Run ``work()``; turn the run's failures into clear messages and exit codes."""
+    from ipsdem.io.checkpoint import what_is_kept
     from ipsdem.simulation import Interrupted
 
     try:
@@ -77,8 +78,7 @@ def _guarded(work, output: Path):
     except (ConfigError, ResultsError) as err:
         raise click.ClickException(str(err)) from None
     except BlowUpError as err:
-        raise click.ClickException(
-            f"{err}\nresults so far are in {output}; the last good checkpoint is kept") from None
+        raise click.ClickException(f"{err}\n{what_is_kept(output)}") from None
     except Interrupted as err:
         click.echo(f"{err}".replace("RESULTS.h5", str(output)), err=True)
         sys.exit(130)
@@ -86,19 +86,34 @@ def _guarded(work, output: Path):
         click.echo(f"interrupted; results so far are in {output}", err=True)
         sys.exit(130)
     click.echo(summary.line())
+    for note in summary.notes:
+        click.echo(f"note: {note}")
     for warning in summary.warnings:
         click.echo(f"warning: {warning}", err=True)
     click.echo(f"results: {output}")
 
 
+def _announcer(quiet: bool):
+    """Where a run says that it compiles its kernels first: standard error, as the
+    progress bar; nothing with ``-q``."""
+    return None if quiet else (lambda line: click.echo(line, err=True))
+
+
 def _run(cfg, output: Path, quiet: bool, overwrite: bool = True) -> None:
+    from ipsdem.io.results import check_writable
     from ipsdem.simulation import Simulation
 
     if output.exists() and not overwrite:
         raise click.ClickException(
             f"{output} exists; choose another -o, pass --overwrite, or continue it with "
             f"'ipsdem resume {output}'")
-    _guarded(lambda: Simulation(cfg).run(results=output, progress=not quiet), output)
+
+    def work():
+        check_writable(output)  # before the sample is built and the kernels compiled
+        return Simulation(cfg, announce=_announcer(quiet)).run(results=output,
+                                                                progress=not quiet)
+
+    _guarded(work, output)
 
 
 @click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
@@ -142,10 +157,15 @@ def run(config: Path, output: Path | None, quiet: bool, threads: int | None,
               help="Worker threads for the compiled kernels (overrides run.threads; the "
                    "results are the same for any number).")
 def resume(results: Path, quiet: bool, threads: int | None) -> None:
-    """Continue an interrupted or killed run from its last checkpoint."""
+    """Continue an interrupted or killed run from its last checkpoint.
+
+    A finished run whose results file was lost or damaged has it rebuilt from
+    its final checkpoint.
+    """
     from ipsdem.simulation import resume as resume_run
 
-    _guarded(lambda: resume_run(results, progress=not quiet, threads=threads), results)
+    _guarded(lambda: resume_run(results, progress=not quiet, threads=threads,
+                                announce=_announcer(quiet)), results)
 
 
 def rate_table(results_path: Path, step: float = 0.005) -> str:
@@ -225,7 +245,10 @@ def export(results: Path, vtk_dir: Path | None, lammps_file: Path | None,
 @main.command()
 @click.argument("config", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 def check(config: Path) -> None:
-    """Validate CONFIG without running it; print the full configuration with defaults."""
+    """Validate CONFIG without running it; print the full configuration with defaults.
+
+    Each phase is shown with the keys that apply to its kind, at their effective values.
+    """
     from ipsdem.simulation import prepare
 
     try:
@@ -233,7 +256,7 @@ def check(config: Path) -> None:
         prepare(cfg)  # the sample and the geometry, as ``run`` reads them before its work
     except ConfigError as err:
         raise click.ClickException(f"{config}: {err}") from None
-    click.echo(cfg.to_toml(), nl=False)
+    click.echo(cfg.to_effective_toml(), nl=False)
 
 
 if __name__ == "__main__":  # pragma: no cover

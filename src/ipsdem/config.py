@@ -15,10 +15,29 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
 import tomli_w
-from pydantic import Field, StrictBool, ValidationError, model_validator
+from pydantic import AfterValidator, Field, StrictBool, ValidationError, model_validator
 
 from ipsdem.distributions import DISTRIBUTION_NAMES, RadiusDistribution
 from ipsdem.validation import ConfigError, Fraction, NonNegFloat, PositiveFloat, _Model
+
+#: the range of every stiffness [N/m]: a contact's stiffness is about E r, here for Young's
+#: moduli from 1 kPa (a gel) to 1 TPa (diamond) and radii from 1 um to 10 km (lengths may be
+#: scaled, as the paper scales r_min to 1 m).  Beyond it the time step t_c / 10 is absurd
+#: (1e300 N/m: 1e-150 s) and floating point no longer resolves the elastic overlaps.
+STIFFNESS_RANGE = (1e-3, 1e16)
+
+
+def _stiffness_in_range(value: float) -> float:
+    lo, hi = STIFFNESS_RANGE
+    if not lo <= value <= hi:
+        raise ValueError(f"must lie in [{lo:g}, {hi:g}] N/m (a contact's stiffness is about "
+                         "E r; beyond this range the time step and the overlaps are absurd, "
+                         "docs/config.md)")
+    return value
+
+
+Stiffness = Annotated[float, Field(allow_inf_nan=False), AfterValidator(_stiffness_in_range)]
+
 
 # --- sample -----------------------------------------------------------------
 class LatticeSample(_Model):
@@ -94,8 +113,8 @@ Domain = Annotated[Union[PeriodicDomain, CylinderDomain], Field(discriminator="l
 # --- materials --------------------------------------------------------------
 class Material(_Model):
     density: PositiveFloat = 2100.0
-    normal_stiffness: PositiveFloat = 2.65e9
-    shear_stiffness: PositiveFloat | None = None  # default: normal_stiffness
+    normal_stiffness: Stiffness = 2.65e9
+    shear_stiffness: Stiffness | None = None  # default: normal_stiffness
     friction: NonNegFloat = 0.6
     # how the tangential spring follows the contact's rotation: "project" onto the new
     # tangent plane (LAMMPS gran/hooke/history, the paper's code) or also "rescale" it
@@ -108,8 +127,8 @@ class Material(_Model):
 
 
 class Walls(_Model):
-    stiffness: PositiveFloat = 2.65e9
-    shear_stiffness: PositiveFloat | None = None  # default: stiffness
+    stiffness: Stiffness = 2.65e9
+    shear_stiffness: Stiffness | None = None  # default: stiffness
     friction: NonNegFloat = 0.0
 
 
@@ -261,8 +280,8 @@ class Phase(_Model):
     damping: Fraction | None = None  # default 0.1 for settle, else 0
     friction: NonNegFloat | None = None
     wall_friction: NonNegFloat | None = None
-    normal_stiffness: PositiveFloat | None = None
-    shear_stiffness: PositiveFloat | None = None
+    normal_stiffness: Stiffness | None = None
+    shear_stiffness: Stiffness | None = None
     check_every: Annotated[int, Field(ge=1)] = 100
     pressure_solution: bool = False
     approach: bool = True
@@ -315,6 +334,49 @@ class Phase(_Model):
         return 1e-5 if self.kind == "settle" else 1e-3
 
 
+#: the keys of a phase that apply to it whatever its kind (``stress``, where a phase other
+#: than a servo one gives it, is the stress of its dimensionless units: scaling.Scaling)
+PHASE_COMMON = ("kind", "name", "until", "stress", "gravity", "damping", "friction",
+                "wall_friction", "normal_stiffness", "shear_stiffness", "pressure_solution",
+                "check_every")
+#: and those that apply to its kind only (the others are ignored by that kind)
+PHASE_KEYS = {
+    "load": ("approach",),
+    "hold": ("approach",),
+    "cycle": ("approach", "tolerance", "low", "high", "max_cycles", "settle_tolerance"),
+    "move": ("velocity",),
+    "settle": ("tolerance",),
+    "fixed": (),
+}
+
+
+def effective_phase(cfg: "Config", index: int) -> dict:
+    """Phase ``index`` as the run applies it: the keys of its kind (:data:`PHASE_KEYS`),
+    each at the value in force, its default where not given (``gravity`` 9.81 for a
+    settle phase, ``friction`` the material's, ...), as a TOML-ready dict."""
+    p = cfg.phase[index]
+    mat = cfg.material
+    # the same fallbacks as Simulation.apply_phase
+    value = {
+        "name": p.name or f"{index}:{p.kind}",
+        "gravity": p.gravity_value,
+        "damping": p.damping_value,
+        "friction": mat.friction if p.friction is None else p.friction,
+        "wall_friction": cfg.walls.friction if p.wall_friction is None else p.wall_friction,
+        "normal_stiffness": p.normal_stiffness or mat.normal_stiffness,
+        "shear_stiffness": (p.shear_stiffness or mat.shear_stiffness or p.normal_stiffness
+                            or mat.normal_stiffness),
+        "tolerance": p.tolerance_value,
+    }
+    dumped = p.model_dump(mode="json")
+    out = {}
+    for key in PHASE_COMMON + PHASE_KEYS[p.kind]:
+        v = value[key] if key in value else dumped[key]
+        if v is not None:
+            out[key] = v
+    return drop_none(out)
+
+
 class Output(_Model):
     sample_every: Annotated[int, Field(ge=1)] = 200
     snapshot_every: Annotated[int, Field(ge=0)] = 0  # steps; 0: none by the step count
@@ -326,12 +388,15 @@ class Output(_Model):
 
 #: the paper's time step, t_c / 10 (section 3.2)
 DT_FACTOR = 0.1
+#: the time step's range as a fraction of t_c, for dt_factor and an explicit dt alike: above
+#: it the step is unstable, below it a contact takes millions of steps
+DT_RANGE = (1e-6, 0.5)
 
 
 class Run(_Model):
     seed: Annotated[int, Field(ge=0)] = 0
     dt: PositiveFloat | None = None
-    dt_factor: Annotated[float, Field(gt=0.0, le=0.5)] = DT_FACTOR
+    dt_factor: Annotated[float, Field(ge=DT_RANGE[0], le=DT_RANGE[1])] = DT_FACTOR
     skin: PositiveFloat | None = None  # default 0.2 * r_min
     list_margin: PositiveFloat | None = None  # default neighbors.MARGIN_OF_SKIN * skin
     threads: Annotated[int, Field(ge=0)] = 0  # 0: all cores
@@ -382,6 +447,14 @@ class Config(_Model):
 
     def to_toml(self) -> str:
         return tomli_w.dumps(drop_none(self.model_dump(mode="json")))
+
+    def to_effective_toml(self) -> str:
+        """The configuration as ``ipsdem check`` shows it: :meth:`to_toml`, with each phase
+        given by the keys of its kind at their effective values (:func:`effective_phase`).
+        It reads back as a configuration that runs the same."""
+        data = drop_none(self.model_dump(mode="json"))
+        data["phase"] = [effective_phase(self, k) for k in range(len(self.phase))]
+        return tomli_w.dumps(data)
 
     def with_threads(self, threads: int) -> "Config":
         """A copy that runs the compiled kernels on ``threads`` threads (``run.threads``)."""

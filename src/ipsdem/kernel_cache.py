@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import threading
+import time
 import warnings
 from pathlib import Path
 
@@ -108,3 +110,74 @@ def install() -> bool:
                    for b in bases]
         classes[:0] = stamped
     return True
+
+
+def cached(dispatcher) -> bool | None:
+    """Whether calling the kernel ``dispatcher`` needs no compilation: it has machine code
+    in this process already, or numba's cache on disk holds an entry for it with the
+    current stamps (:func:`install`) for this machine.  None where this numba's cache is
+    not laid out as expected (it cannot be told).
+
+    An entry for other argument types would count too; a run calls each kernel with the
+    same ones (:class:`ipsdem.state.State` owns the arrays), so its entries are a run's."""
+    if dispatcher.overloads:
+        return True
+    try:
+        cache = dispatcher._cache
+        index = cache._cache_file._load_index()  # {} when missing or stamped otherwise
+        magic = dispatcher.targetctx.codegen().magic_tuple()
+        code = hashlib.sha256(dispatcher.py_func.__code__.co_code).hexdigest()
+        return any(key[1] == magic and key[2][0] == code for key in index)
+    except (AttributeError, OSError, TypeError, IndexError, ValueError):
+        return None
+
+
+class CompileClock:
+    """Wall time this thread spends in numba's compiler, compiling kernels or loading them
+    from the cache (numba holds its compiler lock for both), while entered; ``compiled``
+    says whether any was compiled rather than loaded.  Re-entering adds to the total."""
+
+    def __init__(self):
+        from numba.core import event
+
+        self._event = event
+        self._thread = threading.get_ident()
+        self.seconds = 0.0
+        self.compiled = False
+        self._depth = 0
+        self._since = 0.0
+        clock = self
+
+        class _Lock(event.Listener):
+            def on_start(self, ev):
+                if threading.get_ident() == clock._thread:
+                    if clock._depth == 0:
+                        clock._since = time.perf_counter()
+                    clock._depth += 1
+
+            def on_end(self, ev):
+                if threading.get_ident() == clock._thread and clock._depth > 0:
+                    clock._depth -= 1
+                    if clock._depth == 0:
+                        clock.seconds += time.perf_counter() - clock._since
+
+        class _Compile(event.Listener):
+            def on_start(self, ev):
+                if threading.get_ident() == clock._thread:
+                    clock.compiled = True
+
+            def on_end(self, ev):
+                pass
+
+        self._listeners = (("numba:compiler_lock", _Lock()), ("numba:compile", _Compile()))
+
+    def __enter__(self):
+        self._thread = threading.get_ident()
+        for kind, listener in self._listeners:
+            self._event.register(kind, listener)
+        return self
+
+    def __exit__(self, *exc):
+        for kind, listener in self._listeners:
+            self._event.unregister(kind, listener)
+        return False

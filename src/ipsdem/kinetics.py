@@ -1,12 +1,12 @@
 """Pressure-solution kinetics from material data, and the dimensionless scaling.
 
 The kinetic constant of the diffusion-controlled law follows from Arrhenius
-kinetics (physics.md section 2, recon)::
+kinetics (docs/model.md 4, recon)::
 
     DCS = DCS0 * exp(-dH / (R T)),      Z_d = 4 * Omega * DCS / (R T)
 
 A model run at any ``Z`` maps onto real time through the dimensionless time
-and strain rate (physics.md section 3, recon)::
+and strain rate (docs/model.md 7.1, recon)::
 
     t* = t * Z * sigma / r_min^3,       rate* = rate * r_min^3 / (Z * sigma)
 
@@ -34,11 +34,11 @@ class DiffusionKinetics:
     molar_volume: float
 
     def dcs(self, temperature: float) -> float:
-        """``DCS = DCS0 exp(-dH / (R T))`` [m^3/s] (physics.md section 2, recon)."""
+        """``DCS = DCS0 exp(-dH / (R T))`` [m^3/s] (docs/model.md 4, recon)."""
         return self.dcs0 * math.exp(-self.activation_enthalpy / (GAS_CONSTANT * temperature))
 
     def z(self, temperature: float) -> float:
-        """``Z_d = 4 Omega DCS / (R T)`` [m^3 Pa^-1 s^-1] (physics.md section 2, recon)."""
+        """``Z_d = 4 Omega DCS / (R T)`` [m^3 Pa^-1 s^-1] (docs/model.md 4, recon)."""
         return 4.0 * self.molar_volume * self.dcs(temperature) / (GAS_CONSTANT * temperature)
 
 
@@ -71,12 +71,12 @@ def z_from_material(material: str, temperature: float, estimate: str = "mean",
 
 
 def time_star(time: float, z: float, stress: float, r_min: float, exponent: int = 3) -> float:
-    """``t* = t Z sigma / r_min^3`` (physics.md section 3, recon; ``r_min^1`` for the interface law)."""
+    """``t* = t Z sigma / r_min^3`` (docs/model.md 7.1, recon; ``r_min^1`` for the interface law)."""
     return time * z * stress / r_min**exponent
 
 
 def rate_star(rate: float, z: float, stress: float, r_min: float, exponent: int = 3) -> float:
-    """``rate* = rate r_min^3 / (Z sigma)`` (physics.md section 3, recon; ``r_min^1`` for the interface law)."""
+    """``rate* = rate r_min^3 / (Z sigma)`` (docs/model.md 7.1, recon; ``r_min^1`` for the interface law)."""
     return rate * r_min**exponent / (z * stress)
 
 

@@ -17,7 +17,7 @@ def solid_volume(r: np.ndarray) -> float:
 
 
 def porosity(state: State) -> float:
-    """``phi = 1 - sum(4/3 pi r^3) / V_sample`` (paper section 3.3, physics.md section 4)."""
+    """``phi = 1 - sum(4/3 pi r^3) / V_sample`` (paper section 3.3, docs/model.md 8.1)."""
     return 1.0 - solid_volume(state.r) / sample_volume(state.box)
 
 
@@ -75,18 +75,10 @@ def contacts(state: State) -> dict[str, np.ndarray]:
     }
 
 
-def elastic_energy(state: State) -> float:
-    """Energy stored in the normal springs, ``sum Fn^2 / (2 k)`` over spheres and walls (derived)."""
-    from ipsdem.params import KN, KWN
-
-    return float(np.sum(state.pfn**2) / (2.0 * state.par[KN])
-                 + np.sum(state.wfn**2) / (2.0 * state.par[KWN]))
-
-
 def contact_stress_measures(state: State) -> tuple[float, float]:
     """``omega`` and the mean contact stress over the load-bearing sphere-sphere contacts.
 
-    ``omega = (1/Nc) sum Fn,z / A^2`` (physics.md section 4, recon) and
+    ``omega = (1/Nc) sum Fn,z / A^2`` (docs/model.md 8.3, recon) and
     ``mean_contact_stress = (1/Nc) sum Fn,z / A``, with ``Fn,z`` the z component
     (magnitude) of the normal force.  NaN when no contact carries load.
     """

@@ -48,7 +48,7 @@ def average_particle_stress(n: int, i, j, normal_force, contact_area) -> Particl
     """Mean axial contact stress of each particle and its number of load-bearing contacts.
 
     ``s_p = (1 / N_p) sum_k Fn,z_k / A_k`` over the ``N_p`` load-bearing contacts
-    ``k`` of particle ``p`` (physics.md section 4, the particle average of the
+    ``k`` of particle ``p`` (docs/model.md 8.3, the particle average of the
     contact stress), with ``Fn,z = |z component|`` of the normal force vector
     (which is the force on ``i``; the magnitude is the same for ``j``) and ``A``
     the contact area.  A contact is load-bearing when ``|Fn| > 0``.

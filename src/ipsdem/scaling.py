@@ -1,7 +1,7 @@
 """The model's pressure-solution constant Z, its dimensionless and real clocks,
 and the adaptive choice of Z (quasi-static acceleration).
 
-Results are compared in dimensionless units (physics.md section 3)::
+Results are compared in dimensionless units (docs/model.md 7.1)::
 
     t* = integral of Z sigma / r_min^n dt,     rate* = rate r_min^n / (Z sigma)
 

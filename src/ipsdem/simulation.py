@@ -23,18 +23,29 @@ from tqdm import tqdm
 from ipsdem import observables as obs
 from ipsdem import params as P
 from ipsdem.config import (
+    DT_RANGE,
     CheckpointSample,
     Config,
     ConfigError,
     CylinderDomain,
     FileSample,
+    LatticeSample,
     Phase,
+    RandomSample,
     check_geometry,
     periodic_size,
 )
 from ipsdem.engine import INFO_SERVO_COUNT, INFO_SERVO_ERR, INFO_SERVO_SUM
 from ipsdem.io.checkpoint import Checkpoint, checkpoint_path, write_checkpoint
-from ipsdem.io.results import TIMESERIES, ResultsError, ResultsWriter, phase_warnings
+from ipsdem.io.results import (
+    TIMESERIES,
+    ResultsError,
+    ResultsWriter,
+    check_writable,
+    inspect_file,
+    phase_warnings,
+)
+from ipsdem.kernel_cache import CompileClock, cached
 from ipsdem.neighbors import MARGIN_OF_SKIN
 from ipsdem.sample import make_sample
 from ipsdem.scaling import Scaling
@@ -42,6 +53,9 @@ from ipsdem.space import top_area
 from ipsdem.state import State, sphere_mass
 
 SERVO_KINDS = ("load", "hold", "cycle")
+#: what a run without the kernels in numba's cache says before it compiles them
+COMPILING = ("compiling the kernels (once, about a minute; later runs load them from "
+             "numba's cache)")
 #: a phase without pressure solution whose porosity has not fallen by STALL_POROSITY in
 #: STALL_STEPS steps has come to rest: its porosity or strain goal is out of reach
 STALL_POROSITY = 1e-5
@@ -87,6 +101,15 @@ class Derived:
                 f"{r_min:g} m, and the largest stiffness {k_max:g} N/m): give radii, "
                 "density and stiffnesses that floating point can hold (e.g. radii near 1 m, "
                 "as the paper scales them)")
+        lo, hi = DT_RANGE
+        if cfg.run.dt is not None and not lo * t_c <= dt <= hi * t_c:
+            why = ("above it the step is unstable" if dt > hi * t_c
+                   else "below it a contact takes millions of steps")
+            raise ConfigError(
+                f"invalid configuration:\n  run.dt: must lie in [{lo:g}, {hi:g}] t_c = "
+                f"[{lo * t_c:.4g}, {hi * t_c:.4g}] s, with t_c = sqrt(m_min / k_max) = "
+                f"{t_c:.4g} s from the smallest sphere's mass and the largest stiffness "
+                f"(got {dt:g}): {why}")
         r_mean = float(r.mean())
         skin = cfg.run.skin if cfg.run.skin is not None else 0.2 * r_min
         margin = (cfg.run.list_margin if cfg.run.list_margin is not None
@@ -147,6 +170,13 @@ class Summary:
     cycles: list = field(default_factory=list)
     ends: list = field(default_factory=list)  # per finished phase: see Progress.ends
     steps_run: int | None = None  # the steps of this call (a resumed run's, since its resume)
+    #: the time this call spent compiling the kernels or loading them from numba's cache,
+    #: apart from ``wall_seconds``; whether any was compiled
+    kernel_seconds: float = 0.0
+    kernels_compiled: bool = False
+    #: the results file was rebuilt from the final checkpoint of a finished run
+    rebuilt: bool = False
+    notes: list = field(default_factory=list)  # what the caller should be told besides
 
     @property
     def warnings(self) -> list[str]:
@@ -156,12 +186,21 @@ class Summary:
     def line(self) -> str:
         done = self.steps if self.steps_run is None else self.steps_run
         rate = done / self.wall_seconds if self.wall_seconds > 0 else float("nan")
-        out = (f"{self.status}: {self.steps} steps, model time {self.model_time:.6g} s, "
+        if self.rebuilt:
+            timing = f"{self.wall_seconds:.1f} s wall over the run (no steps run now)"
+        else:
+            timing = (f"{self.wall_seconds:.1f} s wall ({rate:.0f} steps/s"
+                      + ("" if done == self.steps else
+                         f" over the {done} steps since the resume") + ")")
+        # below this the kernels were in memory already: nothing worth a word
+        if self.kernel_seconds >= 0.05:
+            how = "compiled" if self.kernels_compiled else "loaded from the cache"
+            timing += (f"; kernels {how} in {self.kernel_seconds:.1f} s (apart from the wall "
+                       "time)")
+        status = self.status + (" (results rebuilt from the checkpoint)" if self.rebuilt else "")
+        out = (f"{status}: {self.steps} steps, model time {self.model_time:.6g} s, "
                f"porosity {100 * self.porosity:.3f} %, wall stress {self.wall_stress:.6g} Pa, "
-               f"coordination {self.coordination:.3f}, {self.wall_seconds:.1f} s wall "
-               f"({rate:.0f} steps/s"
-               + ("" if done == self.steps else f" over the {done} steps since the resume")
-               + ")")
+               f"coordination {self.coordination:.3f}, {timing}")
         if self.cycles:
             out += "; porosity after each cycle: " + ", ".join(
                 f"{100 * p:.3f}" for p in self.cycles) + " %"
@@ -247,6 +286,28 @@ def check_overlaps(x: np.ndarray, r: np.ndarray, box: np.ndarray, max_overlap: f
                 for k in worst) + " (rows of the file from 0)")
 
 
+def check_inside_box(x: np.ndarray, r: np.ndarray, box: np.ndarray) -> None:
+    """Spheres of a file whose centres lie more than their radius outside the periodic box
+    ``[0, Lx) x [0, Ly)`` are an input error that names them: the run would wrap them into
+    the box without a word, where a box that does not match the file (``domain.size``) is
+    the likelier cause.  Within a radius a centre is the image of a sphere that straddles
+    the boundary, and is wrapped."""
+    if int(box[P.LATERAL]) != P.LATERAL_PERIODIC:
+        return  # a cylinder's spheres are checked by build_box
+    lengths = np.array([box[P.LX], box[P.LY]])
+    beyond = np.maximum(-x[:, :2], x[:, :2] - lengths)  # > 0 outside, per axis
+    bad = np.flatnonzero(np.any(beyond > r[:, None], axis=1))
+    if bad.size:
+        shown = "; ".join(f"sphere {k} at ({', '.join(f'{c:.6g}' for c in x[k])})"
+                          for k in bad[:5])
+        raise ConfigError(
+            f"invalid configuration:\n  sample.path: {bad.size} sphere(s) lie outside the "
+            f"periodic box [0, {lengths[0]:g}) x [0, {lengths[1]:g}) of domain.size by more "
+            "than their radius (the run would wrap them into it): " + shown
+            + (f"; and {bad.size - 5} more" if bad.size > 5 else "")
+            + " (rows of the file from 0)")
+
+
 def prepare(cfg: Config, rng: np.random.Generator | None = None):
     """Everything a run reads and checks before its state is built: the sample (from its
     file, an earlier run or the random insertion), the boundaries and the derived numbers.
@@ -264,25 +325,75 @@ def prepare(cfg: Config, rng: np.random.Generator | None = None):
         x, r, top = make_sample(cfg, rng)
         box = build_box(cfg, x, r, top)
         if isinstance(cfg.sample, FileSample):
+            check_inside_box(x, r, box)
             check_overlaps(x, r, box, cfg.run.max_overlap)
     derived = Derived.from_config(cfg, r, float(box[P.ZTOP] - box[P.ZBOT]))
     check_geometry(cfg, float(r.max()), derived.skin, derived.margin)
     return start, x, r, box, derived
 
 
-class Simulation:
-    """Builds the state from a :class:`~ipsdem.config.Config` and runs its phases."""
+def run_kernels(n: int, random: bool = False) -> list:
+    """The compiled kernels that every run of ``n`` spheres calls from Python as it starts:
+    the time-step loop for its size (:func:`ipsdem.engine.kernel`), the neighbour lists
+    (and the re-sorting of a large system) and, for a random sample, the insertion.  A
+    first run compiles them (about a minute, most of it the loop), later runs load them
+    from numba's cache.  (The carrying of contact history over a rebuild compiles at the
+    first one, in seconds; a short run may never call it, so it is not counted here.)"""
+    from ipsdem import engine, neighbors, packing
+    from ipsdem.state import SORT_MIN_PARTICLES
 
-    def __init__(self, cfg: Config, checkpoint: Checkpoint | None = None):
+    out = [engine.kernel(n), neighbors.build_pairs, neighbors.inner_pairs]
+    if n >= SORT_MIN_PARTICLES:
+        out.append(neighbors.spatial_order)
+    return out + [packing._place] if random else out
+
+
+def _sphere_count(cfg: Config) -> int | None:
+    """The number of spheres, where the configuration says it (lattice, random)."""
+    sample = cfg.sample
+    if isinstance(sample, LatticeSample):
+        return sample.nx * sample.ny * sample.nz
+    if isinstance(sample, RandomSample):
+        return sample.count
+    return None
+
+
+class Simulation:
+    """Builds the state from a :class:`~ipsdem.config.Config` and runs its phases.
+
+    ``announce``, where given, is told (once, a line of text) when the kernels this run
+    needs are not in numba's cache and are compiled first, which takes about a minute.
+    """
+
+    def __init__(self, cfg: Config, checkpoint: Checkpoint | None = None, announce=None):
         self.cfg = cfg
         if cfg.run.threads:
             numba.set_num_threads(min(cfg.run.threads, numba.config.NUMBA_NUM_THREADS))
         self.rng = np.random.default_rng(cfg.run.seed)
         self.phase_names = [p.name or f"{k}:{p.kind}" for k, p in enumerate(cfg.phase)]
+        self.compile_clock = CompileClock()
+        self._announce = announce
         if checkpoint is not None:
-            self._restore(checkpoint)
+            self._restore(checkpoint)  # compiles nothing: run() says so, where it will
             return
-        start, x, r, box, d = prepare(cfg, self.rng)
+        count = _sphere_count(cfg)
+        with self.compile_clock:
+            if count is not None:  # before the random insertion, which compiles a kernel
+                self._announce_compiling(count, isinstance(cfg.sample, RandomSample))
+            start, x, r, box, d = prepare(cfg, self.rng)
+            if count is None:
+                self._announce_compiling(len(r))
+            self._build(start, x, r, box, d)
+
+    def _announce_compiling(self, n: int, random: bool = False) -> None:
+        """Say once that the kernels are compiled first, where numba's cache lacks one."""
+        if self._announce is not None and any(cached(k) is False
+                                              for k in run_kernels(n, random)):
+            self._announce(COMPILING)
+            self._announce = None
+
+    def _build(self, start, x, r, box, d) -> None:
+        cfg = self.cfg
         self.derived = d
         par = P.empty_par()
         mat, walls = cfg.material, cfg.walls
@@ -321,10 +432,13 @@ class Simulation:
         self.rng.bit_generator.state = pr["rng"]
 
     def wall_seconds(self) -> float:
-        """The run's wall time so far, over all its calls."""
+        """The run's wall time so far, over all its calls, without the time spent compiling
+        the kernels or loading them (a resumed run does so in its first step)."""
         since = getattr(self, "_wall_start", None)
-        return self.progress.wall_seconds + (0.0 if since is None
-                                             else wallclock.perf_counter() - since)
+        if since is None:
+            return self.progress.wall_seconds
+        kernels = self.compile_clock.seconds - self._kernel_seconds_at_start
+        return self.progress.wall_seconds + wallclock.perf_counter() - since - kernels
 
     def progress_dict(self) -> dict:
         progress = asdict(self.progress)
@@ -435,15 +549,22 @@ class Simulation:
         self._last_ckpt_wall = wallclock.monotonic()
         self._stop = False
         start = self._wall_start = wallclock.perf_counter()
+        self._kernel_seconds_at_start = self.compile_clock.seconds
         first_step = self.state.step
         status = "complete"
         previous = self._catch_interrupt()
         try:
-            if self.state.step == 0 and self.progress.phase == 0 and not self.progress.started:
-                # the sample as built: a crash before the first timed checkpoint can resume
-                self.checkpoint()
-            while self.progress.phase < len(self.cfg.phase):
-                self.run_phase(self.progress.phase, progress)
+            with self.compile_clock:
+                # a restored run compiles its kernels in its first step (a new one has
+                # done so as its state was built)
+                self._announce_compiling(self.state.n)
+                if self.state.step == 0 and self.progress.phase == 0 and \
+                        not self.progress.started:
+                    # the sample as built: a crash before the first timed checkpoint can
+                    # resume
+                    self.checkpoint()
+                while self.progress.phase < len(self.cfg.phase):
+                    self.run_phase(self.progress.phase, progress)
         except Interrupted:
             status = "interrupted"
             raise
@@ -456,12 +577,65 @@ class Simulation:
             if writer is not None:
                 writer.close(status, wall_seconds=self.wall_seconds())
         st = self.state
+        clock = self.compile_clock
         return Summary(steps=st.step, steps_run=st.step - first_step, model_time=st.time,
                        porosity=obs.porosity(st),
                        wall_stress=obs.wall_stress(st), coordination=obs.coordination(st),
-                       wall_seconds=wallclock.perf_counter() - start, status=status,
+                       wall_seconds=(wallclock.perf_counter() - start
+                                     - (clock.seconds - self._kernel_seconds_at_start)),
+                       status=status, cycles=list(self.progress.cycle_porosity),
+                       ends=list(self.progress.ends), kernel_seconds=clock.seconds,
+                       kernels_compiled=clock.compiled)
+
+    def rebuild_results(self, results: str | Path, ck: Checkpoint, damage: str) -> Summary:
+        """The results file of a finished run, rebuilt from its final checkpoint ``ck``
+        (this simulation, restored from it): every sample of the time series, the load
+        cycles, what ended each phase and the run's wall time come from the checkpoint, the
+        snapshots from the old file as far as it can be read.  Where it cannot, the last
+        snapshot is made again from the final state when it was the end of the last phase
+        (``output.phase_end_snapshots``: taken just before that checkpoint, of the same
+        state); earlier ones are lost, which the summary's note says.  ``damage`` says
+        what was wrong with the old file."""
+        results = Path(results)
+        nsnap = int(ck.progress["nsnap"])
+        writer = ResultsWriter.rebuild(results, ck.config, self.phase_names, self.columns,
+                                       ck.timeseries, ck.cycles, nsnap)
+        self.writer = writer
+        copied = writer.nsnap
+        remade = copied < nsnap and self.cfg.output.phase_end_snapshots
+        lost = nsnap - copied - int(remade)
+        try:
+            writer.phase_ends(self.progress.ends)
+            if remade:
+                self.snapshot(writer, len(self.cfg.phase) - 1)
+            if lost:
+                writer.h5.attrs["lost_snapshots"] = lost
+        finally:
+            writer.close("complete", wall_seconds=self.progress.wall_seconds)
+        samples = len(next(iter(ck.timeseries.values()), ()))
+        cycles = len(next(iter(ck.cycles.values()), ()))
+        told = (f"the run of {results} was complete, but its results file {damage}; rebuilt "
+                f"it from the checkpoint {checkpoint_path(results).name}: the {samples} "
+                "samples of the time series" + (f", {cycles} load cycle(s)" if cycles else "")
+                + " and what ended each phase")
+        if copied == nsnap:
+            told += f"; its {nsnap} snapshot(s) copied from the old file"
+        else:
+            if copied:
+                told += f"; {copied} snapshot(s) copied from the old file"
+            if remade:
+                told += ("; the last snapshot (the end of the run) made again from the final "
+                         "state")
+            if lost:
+                told += (f"; {lost} snapshot(s) could not be recovered (the checkpoint holds "
+                         "the final state only): run the configuration again to have them")
+        st = self.state
+        return Summary(steps=st.step, steps_run=0, model_time=st.time,
+                       porosity=obs.porosity(st), wall_stress=obs.wall_stress(st),
+                       coordination=obs.coordination(st),
+                       wall_seconds=self.progress.wall_seconds, status="complete",
                        cycles=list(self.progress.cycle_porosity),
-                       ends=list(self.progress.ends))
+                       ends=list(self.progress.ends), rebuilt=True, notes=[told])
 
     def _catch_interrupt(self):
         """Ctrl-C sets a flag; the loop then checkpoints and stops between chunks."""
@@ -653,24 +827,93 @@ class Simulation:
             self.checkpoint()
 
 
-def resume(results: str | Path, progress: bool = True, threads: int | None = None) -> Summary:
+def _results_of(checkpoint: Path) -> Path:
+    """The results file whose checkpoint ``checkpoint`` is (inverse of checkpoint_path)."""
+    name = checkpoint.name
+    suffix = ".checkpoint.h5"
+    return checkpoint.with_name(name[:-len(suffix)] + ".h5") if name.endswith(suffix) \
+        else checkpoint
+
+
+def _damage(results: Path, kind: str, detail: str, ck: Checkpoint) -> str | None:
+    """What is wrong with the results file of a finished run against its final checkpoint
+    (None where it holds all of it), in words that follow "its results file"."""
+    if kind == "missing":
+        return "is missing"
+    if kind == "damaged":
+        return f"is {detail}"
+    import h5py
+
+    want = len(next(iter(ck.timeseries.values()), ()))
+    try:
+        with h5py.File(results, "r", locking=False) as h5:
+            status = str(h5.attrs.get("status", "unknown"))
+            if status != "complete":
+                return f"was left '{status}' (the run stopped before it closed it)"
+            have = min((len(ds) for ds in h5["timeseries"].values()), default=0)
+            if have < want:
+                return f"holds {have} of the run's {want} samples"
+            nsnap = int(ck.progress["nsnap"])
+            # a file rebuilt before says how many it could not recover
+            if len(h5["snapshots"]) + int(h5.attrs.get("lost_snapshots", 0)) < nsnap:
+                return f"holds {len(h5['snapshots'])} of the run's {nsnap} snapshots"
+            if "phase_ends" not in h5.attrs:
+                return "lacks what ended each phase"
+    except (OSError, KeyError, ValueError, RuntimeError) as err:
+        return f"is damaged ({err})"
+    return None
+
+
+def resume(results: str | Path, progress: bool = True, threads: int | None = None,
+           announce=None) -> Summary:
     """Continue the run whose results file is ``results`` from its checkpoint.
 
     The results file is rebuilt from the checkpoint (time series, cycles and
     the snapshots taken up to it), then the run goes on exactly as if it had
     never stopped (on any number of ``threads``: the results are the same).
+    A finished run whose results file is missing, cut short or unreadable has it
+    rebuilt from its final checkpoint, which holds every sample and the final state;
+    the summary's notes say which snapshots could not be recovered.  ``announce`` as
+    for :class:`Simulation`.
     """
     from ipsdem.config import loads_config
     from ipsdem.io.checkpoint import read_checkpoint
 
-    ck = read_checkpoint(checkpoint_path(results))
+    results = Path(results)
+    kind, detail = inspect_file(results)
+    if kind == "checkpoint":
+        raise ResultsError(f"{results} is a checkpoint, not a results file: resume its run "
+                           f"with 'ipsdem resume {_results_of(results)}'")
+    if kind == "foreign":
+        raise ResultsError(f"{results} is not an ipsdem results file ({detail}): nothing to "
+                           "resume; give the results file of a run (RUN.h5, with "
+                           "RUN.checkpoint.h5 beside it)")
+    ck_path = checkpoint_path(results)
+    if not ck_path.exists():
+        if kind == "missing":
+            raise ResultsError(f"no results file {results} and no checkpoint {ck_path}: "
+                               "nothing to resume")
+        raise ResultsError(f"no checkpoint {ck_path}: the run cannot be resumed"
+                           + (f" (and {results} is {detail})" if kind == "damaged" else ""))
+    ck = read_checkpoint(ck_path)
     cfg = loads_config(ck.config)
     if threads is not None:
         cfg = cfg.with_threads(threads)
-    sim = Simulation(cfg, checkpoint=ck)
+    check_writable(results)
+    sim = Simulation(cfg, checkpoint=ck, announce=announce)
     if sim.progress.phase >= len(cfg.phase):
-        raise ConfigError(f"the run of {results} is already complete; nothing to resume")
+        damage = _damage(results, kind, detail, ck)
+        if damage is None:
+            raise ConfigError(f"the run of {results} is already complete; nothing to resume")
+        return sim.rebuild_results(results, ck, damage)
     writer = ResultsWriter.rebuild(results, ck.config, sim.phase_names, sim.columns,
                                    ck.timeseries, ck.cycles, ck.progress["nsnap"])
     writer.phase_ends(sim.progress.ends)
-    return sim.run(writer=writer, progress=progress)
+    lost = writer.lost_snapshots
+    summary = sim.run(writer=writer, progress=progress)
+    if lost:
+        summary.notes.append(
+            f"{lost} snapshot(s) taken before the checkpoint could not be read from the old "
+            f"results file and are missing from {results} (the checkpoint holds one state "
+            "only); run the configuration again to have them")
+    return summary

@@ -44,5 +44,5 @@ def top_area(box) -> float:
 
 
 def sample_volume(box) -> float:
-    """Volume bounded by the walls (and the periodic box): area times wall gap (physics.md section 4)."""
+    """Volume bounded by the walls (and the periodic box): area times wall gap (docs/model.md 8.1)."""
     return float(box[AREA] * (box[ZTOP] - box[ZBOT]))

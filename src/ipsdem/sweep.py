@@ -315,7 +315,9 @@ def _error_message(err: BaseException, results: Path) -> str:
     if isinstance(err, (ConfigError, ResultsError)):
         return str(err)
     if isinstance(err, BlowUpError):
-        return f"{err} (results so far are in {results.name}; the last good checkpoint is kept)"
+        from ipsdem.io.checkpoint import what_is_kept
+
+        return f"{err} ({what_is_kept(results, names_only=True)})"
     return f"{type(err).__name__}: {err}"
 
 

@@ -3,7 +3,6 @@
 from ipsdem.analysis.fits import (
     FIT_POROSITY,
     FRICTION_POROSITIES,
-    PAPER_TARGETS,
     FrictionEffect,
     PowerLawFit,
     crossover_porosity,
@@ -40,7 +39,9 @@ from ipsdem.analysis.statistics import (
     particle_stresses,
     real_rate_from_star,
     real_units_for_halite,
+    real_units_from_star,
     reference_stress,
+    shared_bin_pdfs,
     snapshots_at_porosities,
     stress_pdfs,
 )
@@ -65,7 +66,6 @@ __all__ = [
     # fits
     "FIT_POROSITY",
     "FRICTION_POROSITIES",
-    "PAPER_TARGETS",
     "FrictionEffect",
     "PowerLawFit",
     "crossover_porosity",
@@ -82,7 +82,9 @@ __all__ = [
     "particle_stresses",
     "real_rate_from_star",
     "real_units_for_halite",
+    "real_units_from_star",
     "reference_stress",
+    "shared_bin_pdfs",
     "snapshots_at_porosities",
     "stress_pdfs",
 ]

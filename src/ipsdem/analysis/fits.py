@@ -1,10 +1,11 @@
 """Power-law fits and comparisons between runs (simulation sets B to E).
 
-The paper's results these reproduce (physics.md section 6): set B, strain
-rate proportional to stress (log-log slope 1.004 +- 0.001 at 30.5 %
-porosity); set C, rate proportional to radius^-3; set D, a drop of the
-log10 rate of 0.510 (34 %) and 0.472 (28 %) from friction 0.01 to 1.0; set E,
-a crossover of the rate curves of different size distributions near 32 %.
+The paper's results these reproduce (docs/model.md 12; the numbers are in
+:data:`ipsdem.experiments.paper_values.PAPER`): set B, strain rate
+proportional to stress (the log-log slope at 30.5 % porosity); set C, rate
+proportional to radius^-3; set D, the drop of the log10 rate from friction
+0.01 to 1.0 at 34 and 28 %; set E, a crossover of the rate curves of
+different size distributions.
 """
 
 from __future__ import annotations
@@ -15,17 +16,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-#: Porosity at which the paper fits the stress and grain-size exponents (sets B, C).
-FIT_POROSITY = 0.305
-#: Porosities of the friction comparison, set D (28 to 34 %).
-FRICTION_POROSITIES = (0.34, 0.33, 0.32, 0.31, 0.30, 0.29, 0.28)
-#: The paper's values (physics.md section 6), for comparison in tests and reports.
-PAPER_TARGETS = {
-    "stress_exponent": (1.004, 0.001),  # set B, slope +- its error, at 30.5 %
-    "grain_size_exponent": -3.0,  # set C, at 30.5 %
-    "friction_log10_drop": {0.34: 0.510, 0.28: 0.472},  # set D, mu 0.01 -> 1.0
-    "size_crossover_porosity": 0.32,  # set E, about
-}
+# where the paper fits its exponents (sets B, C; re-exported) and compares frictions (set D)
+from ipsdem.experiments.paper_values import FIT_POROSITY, FRICTION_POROSITIES  # noqa: F401
 
 
 class PowerLawFit(NamedTuple):
@@ -78,7 +70,7 @@ def power_law_fit(x, y) -> PowerLawFit:
 
 
 def stress_exponent(stresses, rates) -> PowerLawFit:
-    """Exponent ``n`` of ``rate ~ sigma^n`` (set B; paper 1.004 +- 0.001, model law 1).
+    """Exponent ``n`` of ``rate ~ sigma^n`` (set B; model law 1, the paper's in ``PAPER["B"]``).
 
     ``stresses`` (n,) [Pa], ``rates`` (n,) at one porosity, any unit.
     """
@@ -86,7 +78,7 @@ def stress_exponent(stresses, rates) -> PowerLawFit:
 
 
 def grain_size_exponent(radii, rates) -> PowerLawFit:
-    """Exponent ``m`` of ``rate ~ r^m`` (set C; paper and diffusion law -3).
+    """Exponent ``m`` of ``rate ~ r^m`` (set C; diffusion law -3, the paper's in ``PAPER["C"]``).
 
     ``radii`` (n,) [m], ``rates`` (n,) at one porosity in model time units
     (the dimensionless rate* removes the r^-3 by construction).
@@ -112,7 +104,7 @@ def friction_effect(frictions, rates_by_porosity, porosities=None, *,
     """Rate against friction at porosities 28 to 34 % (set D), and its drop in log10.
 
     ``log10_drop = log10 rate(mu_min) - log10 rate(mu_max)`` at each porosity
-    (physics.md section 6: 0.510 at 34 %, 0.472 at 28 % for mu 0.01 to 1.0).
+    (docs/model.md 12; the paper's drops for mu 0.01 to 1.0 in ``PAPER["D"]``).
 
     ``frictions`` (F,); ``rates_by_porosity`` one of
     - a mapping ``{porosity: (F,) rates}``;

@@ -1,7 +1,7 @@
 """Strain rate against porosity from a run's time series.
 
 The paper reports every rate against porosity, not strain or time
-(physics.md section 4).  Porosity falls with noise (the servo makes the top
+(docs/model.md 8.2).  Porosity falls with noise (the servo makes the top
 wall oscillate about its path), so the rate is not taken from the sampled
 ``axial_strain_rate`` column but from the times at which the porosity first
 falls below a set of fixed porosity levels ("edges"):
@@ -29,7 +29,7 @@ the edge spacing), while its scatter is of order ``s / (edge spacing)``,
 which the filter reduces.
 
 The clock can be model time [s], dimensionless time ``t*`` or real time [s]
-(physics.md section 3), giving rates in 1/s, dimensionless, or real 1/s.
+(docs/model.md 7.1), giving rates in 1/s, dimensionless, or real 1/s.
 """
 
 from __future__ import annotations
@@ -61,8 +61,8 @@ def strain_from_porosity(phi, phi0):
     """Axial strain from porosity at constant solid volume and constant cross-section.
 
     ``e = 1 - (1 - phi0) / (1 - phi)`` (derived: the solid volume
-    ``(1 - phi) H S`` is conserved, physics.md section 4, and the lateral
-    strain is zero, section 5, so ``H / H0 = (1 - phi0) / (1 - phi)`` and
+    ``(1 - phi) H S`` is conserved, docs/model.md 8.1, and the lateral
+    strain is zero, docs/model.md 9.2, so ``H / H0 = (1 - phi0) / (1 - phi)`` and
     ``e = (H0 - H) / H0`` as in the ``axial_strain`` column).
 
     ``phi`` array or float [-], ``phi0`` the porosity at zero strain [-];
@@ -254,7 +254,7 @@ def rate_curve(source, units: str = "model", *, bins=None, window: int | None = 
 
     Uses ``porosity``, ``axial_strain`` and the clock of ``units``: ``"model"``
     (``time``, rate in 1/s), ``"star"`` (``time_star``, rate* dimensionless,
-    physics.md section 3) or ``"real"`` (``time_real``, real 1/s; ValueError if
+    docs/model.md 7.1) or ``"real"`` (``time_real``, real 1/s; ValueError if
     absent), over the samples of :func:`select_samples` (``phase``).
     """
     ts = timeseries_of(source)

@@ -4,7 +4,7 @@ Equal spheres of radius ``r`` on a simple cubic lattice under uniaxial strain
 at axial stress ``sigma``: only the vertical contacts carry load, each
 ``F = 4 sigma r^2``.  With ``e`` the total axial strain (contact overlap
 ``h = 2 r e``), the contact radius is ``a^2 = r h - h^2 / 4 = r^2 e (2 - e)``
-(physics.md sections 2 and 7, derived).
+(docs/model.md 3.1 and 10, derived).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from ipsdem.kinetics import z_from_material
 
 
 def lattice_porosity(strain):
-    """``phi = 1 - pi / (6 (1 - e))`` (physics.md section 7, derived)."""
+    """``phi = 1 - pi / (6 (1 - e))`` (docs/model.md 10, derived)."""
     return 1.0 - math.pi / (6.0 * (1.0 - np.asarray(strain, dtype=float)))
 
 
@@ -30,7 +30,7 @@ def lattice_rate_diffusion(strain, z, sigma, r, c=2.0 * math.pi):
     """Diffusion law: ``de/dt = 2 C_d Z_d sigma / (pi^2 r^3 e^2 (2 - e)^2)``.
 
     From ``dh/dt = C_d Z_d F / A^2`` with ``A = pi a^2`` and ``de/dt = (dh/dt) / (2 r)``
-    (physics.md section 7, derived).  Stress exponent 1, radius exponent -3.
+    (docs/model.md 10, derived).  Stress exponent 1, radius exponent -3.
     """
     e = np.asarray(strain, dtype=float)
     return 2.0 * c * z * sigma / (math.pi**2 * r**3 * e**2 * (2.0 - e) ** 2)

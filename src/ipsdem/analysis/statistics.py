@@ -1,7 +1,7 @@
 """Particle stress distributions, coordination and real units (sets A and E).
 
 The paper shows the probability density of the average particle stress every
-5 % porosity, normalised by its mean at 35 % porosity (physics.md section 4),
+5 % porosity, normalised by its mean at 35 % porosity (docs/model.md 8.3),
 and set A's rates in real units for the low, mean and high kinetics of wet
 halite beside the experiment (section 6).
 """
@@ -16,13 +16,13 @@ import numpy as np
 
 from ipsdem.analysis.rates import rate_curve, select_samples, timeseries_of
 from ipsdem.analysis.simple_cubic import rate_vs_porosity
+from ipsdem.experiments.paper_values import (  # the paper's distributions, every 5 %, and s_ref
+    PDF_POROSITIES,
+    REFERENCE_POROSITY,
+)
 from ipsdem.kinetics import z_from_material
 from ipsdem.particle_stats import average_particle_stress
 
-#: The porosities of the paper's stress distributions (every 5 %).
-PDF_POROSITIES = (0.35, 0.30, 0.25, 0.20)
-#: Porosity of the reference stress s_ref (physics.md section 4).
-REFERENCE_POROSITY = 0.35
 #: The three estimates of the halite kinetics (ipsdem.kinetics.HALITE).
 ESTIMATES = ("low", "mean", "high")
 
@@ -50,7 +50,7 @@ def _stress_arrays(snapshot):
 def particle_stresses(snapshot) -> np.ndarray:
     """``s_j`` [Pa] of each particle with at least one load-bearing contact, (M,).
 
-    ``s_j = (1/N_j) sum_i Fn_ij,z / A_ij`` (physics.md section 4, recon) from
+    ``s_j = (1/N_j) sum_i Fn_ij,z / A_ij`` (docs/model.md 8.3, recon) from
     :func:`ipsdem.particle_stats.average_particle_stress`.  ``snapshot``: a
     results snapshot dict (``radius`` or ``position``, ``i``, ``j``,
     ``normal_force`` (Nc, 3) N, ``contact_area`` (Nc,) m^2) or a tuple
@@ -63,7 +63,7 @@ def particle_stresses(snapshot) -> np.ndarray:
 def reference_stress(snapshot) -> float:
     """``s_ref`` = mean of ``s_j`` over particles with load-bearing contacts [Pa].
 
-    The paper takes it at 35 % porosity (physics.md section 4; see
+    The paper takes it at 35 % porosity (docs/model.md 8.3; see
     :func:`snapshots_at_porosities`).  ``snapshot`` as in :func:`particle_stresses`.
     """
     s = particle_stresses(snapshot)
@@ -76,7 +76,7 @@ def particle_stress_pdf(snapshot, s_ref: float | None = None, bins=50) -> Stress
     """Probability density of ``x = s_j / s_ref`` over the loaded particles.
 
     ``P(x) = c_b / (M w_b)`` for bin ``b`` of width ``w_b`` holding ``c_b`` of
-    the ``M`` particles with load-bearing contacts (physics.md section 4,
+    the ``M`` particles with load-bearing contacts (docs/model.md 8.3,
     recon), so ``sum P w = 1`` when the edges cover all ``x`` (the fraction
     inside the edges otherwise).  ``snapshot`` as in :func:`particle_stresses`;
     ``s_ref`` [Pa], default :func:`reference_stress` of this snapshot;
@@ -151,21 +151,57 @@ def stress_pdfs(results, targets=PDF_POROSITIES, bins=50, tol: float = 0.005,
     """:func:`particle_stress_pdf` at each target porosity with ``s_ref`` from ``ref_porosity``.
 
     ``{target: StressPDF or None}``; ``s_ref`` is :func:`reference_stress` of the
-    snapshot nearest ``ref_porosity`` (physics.md section 4); ValueError if
+    snapshot nearest ``ref_porosity`` (docs/model.md 8.3); ValueError if
     there is none within ``tol``.  ``bins`` as edges shared by all (an int
-    gives equal bins on ``[0, max x over all targets]``).
+    gives equal bins on ``[0, max x over all targets]``; :func:`shared_bin_pdfs`).
     """
     ref = snapshots_at_porosities(results, (ref_porosity,), tol, phase)[ref_porosity]
     if ref is None:
         raise ValueError(f"no snapshot within {tol} of the reference porosity {ref_porosity}")
     s_ref = reference_stress(ref)
-    picked = snapshots_at_porosities(results, targets, tol, phase)
+    return shared_bin_pdfs(snapshots_at_porosities(results, targets, tol, phase), s_ref, bins)
+
+
+def shared_bin_pdfs(snapshots: Mapping, s_ref: float, bins=50, *,
+                    percentile: float | None = None, errors: str = "raise") -> dict:
+    """:func:`particle_stress_pdf` of several snapshots on one set of edges.
+
+    Returns ``{key: StressPDF or None}``.
+
+    ``snapshots``: ``{key: snapshot or None}`` (None gives None), ``s_ref`` [Pa].
+    ``bins``: an array of edges, or an int for that many equal bins on
+    ``[0, x_max]``, ``x_max`` the largest ``s_j / s_ref`` over the snapshots
+    (1 where there is none).  ``percentile``: take ``x_max`` as the largest
+    ``percentile``-th percentile of ``s_j / s_ref`` instead, so that a few most
+    loaded particles do not set the common range and leave most bins empty
+    (the set summaries use 99.5; the particles above fall outside the edges,
+    and the density then sums to the fraction inside them, as
+    :func:`particle_stress_pdf` says).  ``errors``: ``"raise"`` passes on the
+    ValueError of a snapshot without load-bearing contacts (or of an ``s_ref``
+    that is not > 0); ``"none"`` gives None for it (a set summary reports the
+    missing distribution rather than stopping).
+    """
+    if errors not in ("raise", "none"):
+        raise ValueError(f"errors must be 'raise' or 'none', got {errors!r}")
     if isinstance(bins, (int, np.integer)):
-        xmax = max((particle_stresses(s).max() / s_ref for s in picked.values()
-                    if s is not None), default=1.0)
+        xmax = 0.0
+        for snap in snapshots.values():
+            if snap is None:
+                continue
+            s = particle_stresses(snap)
+            if s.size:
+                top = s.max() if percentile is None else np.percentile(s, percentile)
+                xmax = max(xmax, float(top) / s_ref)
         bins = np.linspace(0.0, xmax if xmax > 0 else 1.0, int(bins) + 1)
-    return {t: (None if s is None else particle_stress_pdf(s, s_ref, bins))
-            for t, s in picked.items()}
+    out = {}
+    for key, snap in snapshots.items():
+        try:
+            out[key] = None if snap is None else particle_stress_pdf(snap, s_ref, bins)
+        except ValueError:
+            if errors == "raise":
+                raise
+            out[key] = None
+    return out
 
 
 def coordination_vs_porosity(results, phase=None) -> tuple[np.ndarray, np.ndarray]:
@@ -182,7 +218,7 @@ def coordination_vs_porosity(results, phase=None) -> tuple[np.ndarray, np.ndarra
 
 def real_rate_from_star(rate_star, z_real: float, stress: float, real_radius: float,
                         exponent: int = 3):
-    """``rate = rate* Z sigma / r^3`` [1/s] (physics.md section 3, recon).
+    """``rate = rate* Z sigma / r^3`` [1/s] (docs/model.md 7.1, recon).
 
     ``z_real`` [m^3 Pa^-1 s^-1], ``stress`` [Pa], ``real_radius`` the real
     r_min [m] (``r^1`` and ``Z_i`` for the interface law, ``exponent=1``).
@@ -195,8 +231,8 @@ def real_units_for_halite(results_or_rates, temperature: float, real_radius: flo
                           **rate_kw) -> dict:
     """Set A in real units for the low, mean and high kinetics of wet halite.
 
-    ``rate_real = rate* Z_d(T) sigma / r_real^3`` for each estimate (physics.md
-    section 3, recon), with ``Z_d`` from :func:`ipsdem.kinetics.z_from_material`.
+    ``rate_real = rate* Z_d(T) sigma / r_real^3`` for each estimate (docs/model.md
+    7.1, recon), with ``Z_d`` from :func:`ipsdem.kinetics.z_from_material`.
 
     ``results_or_rates``: a Results object (its rate* curve,
     :func:`ipsdem.analysis.rates.rate_curve` with ``units="star"`` and
@@ -221,8 +257,26 @@ def real_units_for_halite(results_or_rates, temperature: float, real_radius: flo
             stress = float(np.median(np.asarray(ts["wall_stress"], dtype=float)[mask]))
     if not stress > 0:
         raise ValueError(f"stress must be > 0, got {stress}")
-    return {est: (phi, real_rate_from_star(rate_star, z_from_material("halite", temperature, est),
-                                           stress, real_radius))
+    return real_units_from_star(phi, rate_star, stress, real_radius, temperature,
+                                estimates=estimates)
+
+
+def real_units_from_star(porosity, rate_star, stress: float, real_radius: float,
+                         temperature: float, *, material: str = "halite",
+                         estimates=ESTIMATES) -> dict:
+    """``{estimate: (porosity, rate_real [1/s])}``, ``rate_real = rate* Z_d(T) sigma / r_real^3``.
+
+    docs/model.md 7.1, recon, with ``Z_d`` of each estimate of ``material``
+    from :func:`ipsdem.kinetics.z_from_material`.  The arithmetic of
+    :func:`real_units_for_halite` without its checks: ``stress`` [Pa] is used as
+    given, so a run whose stress is unknown (NaN) gives NaN rates, which a set
+    summary reports, instead of a ValueError; and the material is a parameter
+    (a set's manifest names it).  ``porosity`` and ``rate_star`` arrays or floats
+    of one shape; ``porosity`` is returned as given.
+    """
+    return {est: (porosity, real_rate_from_star(rate_star,
+                                                z_from_material(material, temperature, est),
+                                                stress, real_radius))
             for est in estimates}
 
 
@@ -231,7 +285,7 @@ def analytical_curve(porosity, stress: float, radius: float, temperature: float,
                      c: float = 2.0 * math.pi) -> dict:
     """The simple cubic model's real rate [1/s] for each kinetics estimate.
 
-    :func:`ipsdem.analysis.simple_cubic.rate_vs_porosity` (physics.md section 7,
+    :func:`ipsdem.analysis.simple_cubic.rate_vs_porosity` (docs/model.md 10,
     derived): ``porosity`` array [-] below 47.64 %, ``stress`` [Pa], grain
     ``radius`` [m], ``temperature`` [K].  Returns ``{estimate: rate (shape of porosity)}``.
     """

@@ -8,7 +8,7 @@ def lens_radius_sq(d: float, r1: float, r2: float) -> float:
     """Squared radius of the circle where two spheres intersect.
 
     ``a^2 = (4 d^2 r1^2 - (d^2 - r2^2 + r1^2)^2) / (4 d^2)`` with ``d`` the
-    centre distance (physics.md section 2, derived; exact for unequal radii).
+    centre distance (docs/model.md 2.5, derived; exact for unequal radii).
     Computed with the total overlap; zero when the spheres do not intersect.
     """
     d2 = d * d
@@ -38,7 +38,7 @@ def plane_radius_sq(r: float, h: float) -> float:
     """Squared radius of the circle where a plane cuts a sphere.
 
     ``a^2 = r^2 - h^2`` with ``h`` the distance from the centre to the plane
-    (physics.md section 2).  Used for the cylinder wall too, treating the wall
+    (docs/model.md 2.5).  Used for the cylinder wall too, treating the wall
     as locally flat (derived; the error is of order a/R_cylinder).
     """
     a2 = r * r - h * h

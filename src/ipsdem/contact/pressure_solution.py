@@ -7,13 +7,13 @@ from ipsdem.params import PS_DIFFUSION, PS_INTERFACE
 
 @njit(cache=True, inline="always")
 def diffusion_rate(c: float, z: float, fn: float, area: float) -> float:
-    """Diffusion-controlled rate ``V_ps = C_d Z_d Fn / A^2`` (physics.md section 2, recon)."""
+    """Diffusion-controlled rate ``V_ps = C_d Z_d Fn / A^2`` (docs/model.md 3.1, recon)."""
     return c * z * fn / (area * area)
 
 
 @njit(cache=True, inline="always")
 def interface_rate(c: float, z: float, fn: float, area: float) -> float:
-    """Interface-reaction-controlled rate ``V_ps = C_i Z_i Fn / A`` (physics.md section 2, recon)."""
+    """Interface-reaction-controlled rate ``V_ps = C_i Z_i Fn / A`` (docs/model.md 3.1, recon)."""
     return c * z * fn / area
 
 
@@ -22,8 +22,11 @@ def pressure_solution_rate(law: int, c: float, z: float, fn: float, area: float)
     """Rate of growth of the dissolved overlap [m/s] for the selected law.
 
     Zero when the law is off, the contact carries no load, or the contact
-    area vanishes.  A new law is one more branch here and one more code in
-    :mod:`ipsdem.params`.
+    area vanishes.  The engine does not call this: it calls :func:`dissolved_growth`,
+    the same rate and step in one division; this form and :func:`dissolution_step` are
+    the reference the tests hold it to.  A new law needs a code in :mod:`ipsdem.params`,
+    a branch here and one in :func:`dissolved_growth` (or, for a law not proportional to
+    ``Fn``, its own step: the backward-Euler form of docs/model.md 3.3 relies on it).
     """
     if fn <= 0.0 or area <= 0.0:
         return 0.0
@@ -63,8 +66,8 @@ def dissolved_growth(elastic: float, area: float, law: int, k: float, implicit: 
     With ``Fn = kn e`` (``e`` the elastic overlap) either law's rate is
     ``V_ps = e K / (dt A^p)``, ``K = C Z kn dt``, ``p = 2`` (diffusion) or ``1``
     (interface); so the explicit growth ``V_ps dt`` is ``e K / A^p`` and the implicit
-    ``V_ps dt / (1 + V_ps dt kn / Fn)`` is ``e K / (A^p + K)`` (derived from physics.md
-    section 2): the same as a law's rate put through :func:`dissolution_step`, to rounding.
+    ``V_ps dt / (1 + V_ps dt kn / Fn)`` is ``e K / (A^p + K)`` (derived from docs/model.md
+    3.3): the same as a law's rate put through :func:`dissolution_step`, to rounding.
     ``k`` is ``K`` (``c * z * kn * dt``), ``law`` one of the two laws (not off).  Zero where
     the contact carries no load or has no area.
     """

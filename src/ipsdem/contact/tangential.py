@@ -23,8 +23,8 @@ def tangential_spring(s0, s1, s2, nx, ny, nz, vt0, vt1, vt2, dt, ks, fmax, resca
     increment comes before the rotation, LAMMPS's order (``gran/hooke/history``: the two
     orders agree but for rounding, since ``vt`` lies in the tangent plane).  The force is
     ``Ft = -ks * s`` capped by the slider ``|Ft| <= fmax = mu * Fn``, and on
-    sliding ``s`` is reset to ``-Ft / ks`` (paper section 3.1, physics.md
-    section 1).
+    sliding ``s`` is reset to ``-Ft / ks`` (paper section 3.1, docs/model.md
+    2.3).
 
     Returns ``(s0, s1, s2, f0, f1, f2)``: the new displacement and the force.
     """

@@ -1,4 +1,4 @@
-"""The paper's simulation sets A to E (physics.md section 5) as plain configurations.
+"""The paper's simulation sets A to E (docs/model.md 9) as plain configurations.
 
 Each set is a list of independent runs.  A run makes its own sample (random
 insertion, settling under gravity, dry load cycling at its test stress,
@@ -21,13 +21,15 @@ import copy
 import math
 from dataclasses import dataclass, field
 
+from ipsdem.experiments.paper_values import PAPER, SET_A_REAL
+
 K = 2.65e9  # N/m, every set (paper Table 2)
 DENSITY = 2100.0  # kg/m^3
 #: the paper ran granular LAMMPS, whose tangential force acts at each sphere's radius
 #: (``[material] contact_point = "radius"``); on set D it changes the friction effect at
 #: 28 % by 0.07 in log10 rate (studies/README.md)
 CONTACT_POINT = "radius"
-HALITE_40C = {"material": "halite", "temperature": 313.15}
+HALITE_40C = {"material": SET_A_REAL["material"], "temperature": SET_A_REAL["temperature"]}
 
 
 @dataclass
@@ -94,6 +96,11 @@ def _making(stress: float, cycles: int | None, settle_steps: int,
 QUICK_STEPS = 4_000_000
 
 
+def _until(porosity: float, quick: bool) -> dict:
+    """A creep's goal: down to ``porosity``; a quick one also stops at :data:`QUICK_STEPS`."""
+    return {"porosity": porosity, "steps": QUICK_STEPS} if quick else {"porosity": porosity}
+
+
 def _seeds(quick: bool, count: int = 2, full: int = 1) -> tuple[int, ...]:
     """The samples of each setting: ``count`` in a quick set (its numbers carry their
     scatter), ``full`` at full size."""
@@ -149,15 +156,15 @@ def set_a(quick: bool) -> SetPlan:
     """20,000 spheres, radii 1.00-1.12 in a cylinder of radius 34.127; 1.08 MPa; mu 0.6/0.1."""
     count = 2000 if quick else 20000
     radius = 34.127 * math.sqrt(count / 20000)
-    real = {"radius": 31.5e-6, **HALITE_40C}  # r_min = 1 stands for 31.5 um (Table 1)
+    real = {"radius": SET_A_REAL["radius"], **HALITE_40C}  # r_min = 1: 31.5 um (Table 1)
     cfg = _base(count, {"distribution": "uniform", "min": 1.0, "max": 1.12},
                 {"lateral": "cylinder", "radius": radius}, 0.6, 0.1, 1e-13, 1, real)
-    until = {"porosity": 0.30, "steps": QUICK_STEPS} if quick else {"porosity": 0.30}
+    until = _until(PAPER["A"]["final_porosity"], quick)
     cfg["phase"] = _making(1.08e6, 10, 400000) + [_creep(1.08e6, until)]
     if not quick:  # a snapshot at each phase end: the radii of the sample
         _full_output(cfg, phase_end_snapshots=True)
     plan = SetPlan("A", "Set A: comparison with wet halite (20,000 spheres, cylinder)", quick,
-                   real={"radius": 31.5e-6, "temperature": 313.15, "material": "halite"})
+                   real=dict(SET_A_REAL))
     plan.runs.append(RunSpec("A", cfg, {"stress": 1.08e6, "friction": 0.6, "count": count}))
     return plan
 
@@ -167,7 +174,7 @@ def set_b(quick: bool) -> SetPlan:
     count = 400 if quick else 4500
     stresses = [1e5, 3.2e5, 1e6] if quick else [1e5, 1.8e5, 3.2e5, 5.6e5, 1e6]
     plan = SetPlan("B", "Set B: stress dependence (4,500 spheres of radius 0.5)", quick)
-    until = {"porosity": 0.30, "steps": QUICK_STEPS} if quick else {"porosity": 0.30}
+    until = _until(PAPER["B"]["final_porosity"], quick)
     for mu in (0.01, 0.6):
         for s in stresses:
             for seed in _seeds(quick, full=2):
@@ -187,7 +194,7 @@ def set_c(quick: bool) -> SetPlan:
     count = 400 if quick else 4500
     radii = [0.1, 0.32, 1.0] if quick else [0.1, 0.18, 0.32, 0.56, 1.0]
     plan = SetPlan("C", "Set C: grain-size dependence (4,500 spheres a run)", quick)
-    until = {"porosity": 0.30, "steps": QUICK_STEPS} if quick else {"porosity": 0.30}
+    until = _until(PAPER["C"]["final_porosity"], quick)
     for mu in (0.01, 0.6):
         for r in radii:
             for seed in _seeds(quick):
@@ -209,7 +216,7 @@ def set_d(quick: bool) -> SetPlan:
     plan = SetPlan("D", "Set D: effect of friction (one sample, eight frictions)", quick)
     # the paper ran 1,000 model seconds (t* = 1e-4 at its Z = 1e-13, 1 MPa and r = 1) and
     # read the rates at 34 % and 28 %: here each friction runs on to 28 %
-    until = {"porosity": 0.28, "steps": QUICK_STEPS} if quick else {"porosity": 0.28}
+    until = _until(min(PAPER["D"]["log10_drop"]), quick)
     for seed in _seeds(quick, 3):
         tag = _tag(seed, quick)
         sample = _base(count, {"distribution": "constant", "value": 1.0},
@@ -241,7 +248,7 @@ def set_e(quick: bool) -> SetPlan:
     count = 500 if quick else 10000
     cvs = [0.0, 0.2, 0.4] if quick else [0.0, 0.1, 0.2, 0.3, 0.4]
     plan = SetPlan("E", "Set E: width of the grain-size distribution (10,000 spheres)", quick)
-    until = {"porosity": 0.25, "steps": QUICK_STEPS} if quick else {"porosity": 0.20}
+    until = _until(0.25, True) if quick else _until(PAPER["E"]["final_porosity"], False)
     for cv in cvs:
         radius = ({"distribution": "constant", "value": 1.0} if cv == 0 else
                   {"distribution": "gaussian", "mean": 1.0, "cv": cv, "clip": 2.0})

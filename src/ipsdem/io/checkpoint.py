@@ -21,7 +21,7 @@ import h5py
 import numpy as np
 
 from ipsdem import __version__
-from ipsdem.io.results import ResultsError
+from ipsdem.io.results import ResultsError, why_not_written
 from ipsdem.state import State
 
 _SCALARS = ("time", "step", "rebuilds", "picks")
@@ -71,8 +71,25 @@ def write_checkpoint(path: str | Path, state: State, progress: dict, config: str
         os.replace(tmp, path)
     except OSError as err:
         tmp.unlink(missing_ok=True)
-        raise ResultsError(f"cannot write checkpoint {path}: {err} (the previous checkpoint, "
-                           "if any, is kept)") from None
+        raise ResultsError(f"cannot write checkpoint {path}: {why_not_written(tmp, err)} (the "
+                           "previous checkpoint, if any, is kept)") from None
+
+
+def what_is_kept(results_path: str | Path, names_only: bool = False) -> str:
+    """Where a failed run's results and its last checkpoint are, naming only what is on
+    disk (a run can fail before it wrote either, or its checkpoint could not be written);
+    ``names_only`` for a table that names the folder elsewhere."""
+    results = Path(results_path)
+    ck = checkpoint_path(results)
+    shown = (lambda p: p.name) if names_only else (lambda p: str(p))
+    kept = []
+    if results.exists():
+        kept.append(f"results so far are in {shown(results)}")
+    if ck.exists():
+        kept.append(f"the last good checkpoint {shown(ck)} is kept")
+    else:
+        kept.append(f"there is no checkpoint ({shown(ck)} is not on disk)")
+    return "; ".join(kept)
 
 
 # what a new run rebuilds from the positions and the pairs' history when it starts
@@ -132,5 +149,5 @@ def read_checkpoint(path: str | Path, resume: bool = True) -> Checkpoint:
             )
     except ResultsError:
         raise
-    except (OSError, KeyError, ValueError, TypeError) as err:
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as err:
         raise ResultsError(f"checkpoint {path} is unreadable or incomplete: {err}") from None

@@ -5,7 +5,9 @@ Layout::
     /                       attrs: config (validated config, TOML), ipsdem_version,
                                    phase_names (one per [[phase]]), status,
                                    phase_ends (JSON: what ended each finished phase),
-                                   wall_seconds (the run's, over all its calls)
+                                   wall_seconds (the run's, over all its calls),
+                                   lost_snapshots (only in a file rebuilt from a finished
+                                   run's checkpoint: the snapshots it could not recover)
     /timeseries/<name>      1-D datasets, one value per sample (see TIMESERIES)
     /snapshots/<n>          attrs: time, porosity, step, phase
         position, radius, velocity             (particles)
@@ -65,6 +67,86 @@ class ResultsError(RuntimeError):
     """A results file that cannot be written or read."""
 
 
+#: the first bytes of every HDF5 file this package writes (no user block)
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def _nearest_existing(path: Path) -> Path:
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    return folder
+
+
+def unwritable(path: str | Path) -> str | None:
+    """Why a file cannot be written at ``path`` (None where nothing stands in the way):
+    checked before a run's work, so that a path under a file or in a folder without
+    permission stops it at once instead of after the kernels are compiled."""
+    path = Path(path)
+    if path.is_dir():
+        return f"{path} is a folder"
+    folder = _nearest_existing(path)
+    if not folder.is_dir():
+        return f"{folder} is a file, not a folder"
+    if not os.access(folder, os.W_OK | os.X_OK):
+        return f"no permission to write in {folder}"
+    if path.exists() and not os.access(path, os.W_OK):
+        return f"no permission to write {path}"
+    return None
+
+
+def why_not_written(path: str | Path, err: OSError) -> str:
+    """The reason of a failed write in words, without h5py's internals (``flags = 13,
+    o_flags = 242``)."""
+    reason = unwritable(path)
+    if reason is not None:
+        return reason
+    if err.errno:
+        return os.strerror(err.errno)
+    return str(err).split("(", 1)[0].strip() or type(err).__name__
+
+
+def check_writable(path: str | Path) -> None:
+    """A :class:`ResultsError` naming ``path`` where a results file cannot be written."""
+    reason = unwritable(path)
+    if reason is not None:
+        raise ResultsError(f"cannot write results to {path}: {reason}")
+
+
+def inspect_file(path: str | Path) -> tuple[str, str]:
+    """What ``path`` holds, for ``ipsdem resume``: ``("missing", "")``; ``("foreign",
+    why)``, a file that is not this package's (another program's, a text file), which a
+    resume must not replace; ``("checkpoint", "")``; ``("damaged", why)``, an HDF5 file that
+    cannot be read or is empty (a results file cut short); or ``("results", status)``."""
+    path = Path(path)
+    if not path.exists():
+        return "missing", ""
+    if path.is_dir():
+        return "foreign", "a folder"
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(len(HDF5_SIGNATURE))
+    except OSError as err:
+        return "damaged", os.strerror(err.errno) if err.errno else str(err)
+    if not head:
+        return "damaged", "an empty file"
+    if head != HDF5_SIGNATURE:
+        return "foreign", "not an HDF5 file"
+    try:
+        with h5py.File(path, "r", locking=False) as h5:
+            if "state" in h5 and "progress" in h5.attrs:
+                return "checkpoint", ""
+            if "timeseries" not in h5 and "config" not in h5.attrs and \
+                    "ipsdem_version" not in h5.attrs:
+                return "foreign", "an HDF5 file without the layout of ipsdem's results"
+            return "results", str(h5.attrs.get("status", "unknown"))
+    except (OSError, KeyError, ValueError, RuntimeError) as err:
+        # h5py's text is "Unable to open file (truncated file: eof = ..., ...)": the words
+        # in the parenthesis, up to their details, say what is wrong
+        inner = str(err).split("(", 1)[-1].split(":", 1)[0].rstrip(")").strip()
+        return "damaged", f"unreadable ({inner or type(err).__name__})"
+
+
 class ResultsWriter:
     """Appends samples and snapshots to a results file as a run goes."""
 
@@ -75,7 +157,8 @@ class ResultsWriter:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.h5 = h5py.File(self.path, "w", locking=False)
         except OSError as err:
-            raise ResultsError(f"cannot write results to {self.path}: {err}") from None
+            raise ResultsError(f"cannot write results to {self.path}: "
+                               f"{why_not_written(self.path, err)}") from None
         self.h5.attrs["config"] = config_toml
         self.h5.attrs["ipsdem_version"] = __version__
         self.h5.attrs["phase_names"] = np.array(phase_names, dtype=h5py.string_dtype())
@@ -157,7 +240,8 @@ class ResultsWriter:
             if flush:
                 self.h5.flush()
         except OSError as err:
-            raise ResultsError(f"cannot write results to {self.path}: {err}") from None
+            raise ResultsError(f"cannot write results to {self.path}: "
+                               f"{why_not_written(self.path, err)}") from None
         self.pending = []
 
     def snapshot(self, particles: dict, contacts: dict, attrs: dict) -> None:
@@ -257,33 +341,44 @@ def read_results(path: str | Path) -> Results:
     path = Path(path)
     try:
         h5 = h5py.File(path, "r", locking=False)
-    except (OSError, FileNotFoundError) as err:
-        raise ResultsError(f"cannot read results file {path}: {err}") from None
-    with h5:
-        if "timeseries" not in h5 or "config" not in h5.attrs:
-            raise ResultsError(f"{path} is not an ipsdem results file (no timeseries or config)")
-        ts = {name: h5["timeseries"][name][()] for name in h5["timeseries"]}
-        snaps = []
-        for key in sorted(h5["snapshots"], key=int):
-            g = h5["snapshots"][key]
-            snap = {name: g[name][()] for name in g}
-            snap.update({k: v.item() if hasattr(v, "item") else v for k, v in g.attrs.items()})
-            snaps.append(snap)
-        names = [n.decode() if isinstance(n, bytes) else str(n) for n in h5.attrs["phase_names"]]
-        cycles = {n: ds[()] for n, ds in h5["cycles"].items()} if "cycles" in h5 else {}
-        return Results(
-            path=path,
-            config=str(h5.attrs["config"]),
-            version=str(h5.attrs["ipsdem_version"]),
-            status=str(h5.attrs.get("status", "unknown")),
-            phase_names=names,
-            timeseries=ts,
-            snapshots=snaps,
-            cycles=cycles,
-            phase_ends=json.loads(h5.attrs.get("phase_ends", "[]")),
-            wall_seconds=(float(h5.attrs["wall_seconds"]) if "wall_seconds" in h5.attrs
-                          else None),
-        )
+    except OSError as err:
+        kind, detail = inspect_file(path)  # in words, without h5py's internals
+        why = detail or (os.strerror(err.errno) if err.errno else type(err).__name__)
+        raise ResultsError(f"cannot read results file {path}: "
+                           f"{'it does not exist' if kind == 'missing' else why}") from None
+    try:
+        with h5:
+            if "timeseries" not in h5 or "config" not in h5.attrs:
+                raise ResultsError(f"{path} is not an ipsdem results file (no timeseries or "
+                                   "config)")
+            ts = {name: h5["timeseries"][name][()] for name in h5["timeseries"]}
+            snaps = []
+            for key in sorted(h5["snapshots"], key=int):
+                g = h5["snapshots"][key]
+                snap = {name: g[name][()] for name in g}
+                snap.update({k: v.item() if hasattr(v, "item") else v
+                             for k, v in g.attrs.items()})
+                snaps.append(snap)
+            names = [n.decode() if isinstance(n, bytes) else str(n)
+                     for n in h5.attrs["phase_names"]]
+            cycles = {n: ds[()] for n, ds in h5["cycles"].items()} if "cycles" in h5 else {}
+            return Results(
+                path=path,
+                config=str(h5.attrs["config"]),
+                version=str(h5.attrs["ipsdem_version"]),
+                status=str(h5.attrs.get("status", "unknown")),
+                phase_names=names,
+                timeseries=ts,
+                snapshots=snaps,
+                cycles=cycles,
+                phase_ends=json.loads(h5.attrs.get("phase_ends", "[]")),
+                wall_seconds=(float(h5.attrs["wall_seconds"]) if "wall_seconds" in h5.attrs
+                              else None),
+            )
+    except ResultsError:
+        raise
+    except (KeyError, ValueError, RuntimeError, OSError) as err:  # a file damaged inside
+        raise ResultsError(f"results file {path} is damaged: {err}") from None
 
 
 def _extend(ds, values) -> None:

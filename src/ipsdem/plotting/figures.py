@@ -28,10 +28,14 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ipsdem.analysis.fits import FRICTION_POROSITIES, power_law_fit
-from ipsdem.analysis.statistics import PDF_POROSITIES
-from ipsdem.experiments.summary import (
+from ipsdem.analysis.fits import power_law_fit
+from ipsdem.experiments.paper_values import (
+    FRICTION_POROSITIES,
     PAPER,
+    PDF_POROSITIES,
+    REFERENCE_POROSITY,
+)
+from ipsdem.experiments.summary import (
     RATE_STEP,
     SET_A_REAL,
     SetData,
@@ -51,37 +55,47 @@ __all__ = ["CAPTIONS", "FIGURES", "make_figures", "new_figure", "save_figure"]
 FIGURES = {"A": ("fig2",), "B": ("fig3", "rates"), "C": ("fig4", "rates"),
            "D": ("fig5", "rates"), "E": ("fig6", "fig7")}
 
+_A, _B, _C, _D, _E = (PAPER[k] for k in "ABCDE")
+_A_RANGE = "-".join(f"{100 * p:.0f}" for p in _A["compare_range"])  # "30-37"
+
 #: What each figure shows (for the report), after the paper's captions.
 CAPTIONS = {
     "fig2": ("Figure 2 equivalent (set A): strain rate against porosity in real units for wet "
              "halite (1.08 MPa, 40 C), for the low, mean and high estimates of Z_d (solid), "
              "beside the simple cubic analytical model with the same kinetics (dashed). The "
              "paper compares with its experiments and with the Pluymakers & Spiers (2014) "
-             "model D3; neither is available here. Shaded: 30-37 %, where the paper finds that "
-             "the Z_d end-members bracket the experiments."),
+             f"model D3; neither is available here. Shaded: {_A_RANGE} %, where the paper "
+             "finds that the Z_d end-members bracket the experiments."),
     "fig3": ("Figure 3 equivalent (set B): strain rate at one porosity against applied stress, "
              "for both friction coefficients, normalised by the rate at the highest stress and "
              "highest friction; dashed lines are least-squares power laws (slope +- standard "
-             "error). The paper: slope 1.004 +- 0.001 at 30.5 %, the same at mu = 0.6 with "
-             "rates about 3x lower."),
+             f"error). The paper: slope {_B['stress_exponent']:g} +- "
+             f"{_B['stress_exponent_stderr']:g} at {100 * _B['porosity']:.1f} %, the same at "
+             f"mu = 0.6 with rates about {_B['friction_ratio']:g}x lower."),
     "rates": ("The curves behind the set's figure: the strain rate at one fixed Z (rate / Z = "
               "rate* sigma / r_min^3) against porosity for every run, one colour per run, "
               "solid at the lower friction and dashed at the higher where the set has two. "
               "Vertical lines: the porosities the paper reads its numbers at."),
     "fig4": ("Figure 4 equivalent (set C): strain rate at one porosity against particle radius, "
              "for both friction coefficients, normalised by the rate at the largest radius and "
-             "highest friction, with power-law fits. The paper: slope close to -3 for both."),
+             "highest friction, with power-law fits. The paper: slope close to "
+             f"{_C['grain_size_exponent']:g} for both."),
     "fig5": ("Figure 5 equivalent (set D): (a) porosity against dimensionless time t* per "
              "friction coefficient (top axis: model time at the paper's Z = 1e-13); (b) rate* "
-             "against friction at porosities 28-34 %. The paper: the log10 rate falls by 0.510 "
-             "(34 %) and 0.472 (28 %) from mu = 0.01 to 1.0."),
+             f"against friction at porosities {100 * min(FRICTION_POROSITIES):.0f}-"
+             f"{100 * max(FRICTION_POROSITIES):.0f} %. The paper: the log10 rate falls by "
+             + " and ".join(f"{v:.3f} ({100 * p:.0f} %)" for p, v in _D["log10_drop"].items())
+             + f" from mu = {_D['frictions'][0]:g} to {_D['frictions'][1]:.1f}."),
     "fig6": ("Figure 6 equivalent (set E): (a) strain rate (rate* with the mean radius as the "
              "length) against porosity per width of the size distribution (cv); (b) the bulk "
              "contact parameter omega against porosity. Vertical lines: the crossover of the "
              "widest and narrowest distributions found here (dashed) and the paper's (dotted; "
-             "about 32 % for the rate, about 27 % for omega)."),
+             f"about {100 * _E['rate_crossover']:.0f} % for the rate, about "
+             f"{100 * _E['omega_crossover']:.0f} % for omega)."),
     "fig7": ("Figure 7 equivalent (set E): probability density of the average particle stress "
-             "s_j / s_ref at 35, 30, 25 and 20 % porosity (s_ref: the mean at 35 %), one panel "
+             "s_j / s_ref at " + ", ".join(f"{100 * p:.0f}" for p in PDF_POROSITIES[:-1])
+             + f" and {100 * PDF_POROSITIES[-1]:.0f} % porosity (s_ref: the mean at "
+             f"{100 * REFERENCE_POROSITY:.0f} %), one panel "
              "per size distribution. The paper: the distributions shift to lower stress and "
              "narrow as porosity falls."),
 }
@@ -167,7 +181,9 @@ def fig2(data: SetData, summary: dict) -> Figure:
     fig = new_figure(6.8, 5.0)
     ax = fig.add_subplot()
     real = {**SET_A_REAL, **(data.real or {})}
-    ax.axvspan(30.0, 37.0, color="0.92", zorder=0, label="30-37 % (paper's comparison range)")
+    lo, hi = PAPER["A"]["compare_range"]
+    ax.axvspan(100 * lo, 100 * hi, color="0.92", zorder=0,
+               label=f"{_A_RANGE} % (paper's comparison range)")
     runs = data.usable
     styles = ["-", "-.", ":"]
     lo_all, hi_all = [], []

@@ -1,0 +1,120 @@
+"""Set B's numbers: the stress exponent of the rate per friction, and the friction ratio.
+
+Set C reads its grain-size exponent the same way (:func:`exponent_numbers`, against
+the radius instead of the stress).  Runs that differ in stress or radius compare by the
+rate at one fixed Z, ``rate / Z = rate* sigma / r_min^3`` (docs/model.md 7.1,
+derived; :meth:`ipsdem.experiments.common.RunData.rate_per_z`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ipsdem.analysis.fits import power_law_fit
+from ipsdem.experiments.common import SetData, fmt, group_by, number, pick_porosity
+from ipsdem.experiments.paper_values import PAPER
+
+__all__ = ["exponent_numbers", "summary_b"]
+
+
+def _exponent(group, xkey: str, p: float, note: str) -> tuple[np.ndarray, np.ndarray, float,
+                                                              float, str]:
+    """``(x, rate / Z, exponent, stderr, note)`` of one friction's runs at porosity ``p``.
+
+    The exponent is the least-squares slope of ``log(rate / Z)`` against
+    ``log params[xkey]`` (:func:`ipsdem.analysis.fits.power_law_fit`).
+    """
+    xs = np.array([float(r.param(xkey)) for r in group])
+    ys = np.array([r.rate_per_z(p) for r in group]) if math.isfinite(p) else np.full(
+        len(group), np.nan)
+    value = stderr = math.nan
+    try:
+        fit = power_law_fit(xs, ys)
+        value, stderr = fit.exponent, fit.stderr
+    except ValueError as err:
+        note = (note + "; " if note else "") + f"no fit: {err}"
+    if len(group) == 2 and math.isfinite(value):
+        note = (note + "; " if note else "") + "two runs: no standard error"
+    return xs, ys, value, stderr, note
+
+
+def _friction_ratio(data: SetData, by_mu: dict, xkey: str, p: float, note: str,
+                    target: float) -> tuple[dict, dict]:
+    """The rate ratio of the lowest to the highest friction at equal ``params[xkey]``:
+    ``exp(mean(log(ratio)))``, the geometric mean over the values of ``xkey`` both
+    frictions ran (derived)."""
+    mus = list(by_mu)
+    lo_mu, hi_mu = mus[0], mus[-1]
+    pairs = []
+    if math.isfinite(p):
+        for a in by_mu[lo_mu]:
+            for b in by_mu[hi_mu]:
+                if a.param(xkey) == b.param(xkey):
+                    pairs.append(a.rate_per_z(p) / b.rate_per_z(p))
+    pairs = np.asarray(pairs, dtype=float)
+    ratio = float(np.exp(np.mean(np.log(pairs)))) if pairs.size and np.all(
+        np.isfinite(pairs)) and np.all(pairs > 0) else math.nan
+    if math.isfinite(p) and not pairs.size:
+        note = (note + "; " if note else "") + f"no {xkey} common to both frictions"
+    paper_ratio = PAPER[data.set].get("friction_ratio")
+    if paper_ratio is not None:
+        note = (note + "; " if note else "") + (f"the paper: 'about {paper_ratio:g}x lower' "
+                                                "(about half an order of magnitude); "
+                                                "approximate")
+    n = number("friction_ratio",
+               f"rate ratio friction {fmt(lo_mu)} / {fmt(hi_mu)} (geometric mean "
+               f"over {pairs.size} {xkey} values)", ratio, paper_ratio, porosity=p,
+               paper_porosity=target, note=note)
+    return n, {"porosity": p, "ratios": pairs.tolist()}
+
+
+def exponent_numbers(data: SetData, xkey: str, xname: str, paper_value, paper_stderr,
+                     label: str) -> tuple[list, dict]:
+    """Power-law exponent of rate/Z against params[xkey] per friction (sets B, C).
+
+    All runs are compared at one porosity (the paper's, or the nearest that all
+    reached), so that the friction ratio compares too; when the frictions share
+    no porosity range, each friction's runs at their own.
+    """
+    target = PAPER[data.set]["porosity"]
+    out, details = [], {}
+    runs = [r for r in data.usable if r.param(xkey) is not None]
+    by_mu = group_by(runs, "friction")
+    p_all, note_all = pick_porosity(target, runs, "the runs")
+    for mu, group in by_mu.items():
+        p, note = p_all, note_all
+        if not math.isfinite(p_all):  # the frictions do not overlap: each at its own porosity
+            p, note = pick_porosity(target, group, f"the runs at friction {fmt(mu)}")
+            note = "; ".join(s for s in ("the frictions share no porosity range, so this "
+                                         "friction's runs are compared at their own", note) if s)
+        xs, ys, value, stderr, note = _exponent(group, xkey, p, note)
+        extra = ("" if mu == min(by_mu) or paper_stderr is None else
+                 "the paper: the same slope as at friction 0.01 (no separate value)")
+        out.append(number(f"{xname}_exponent_mu={fmt(mu)}",
+                          f"{label}, friction {fmt(mu)} ({len(group)} "
+                          f"run{'s' if len(group) != 1 else ''})", value,
+                          paper_value, stderr=stderr, paper_stderr=paper_stderr, porosity=p,
+                          paper_porosity=target,
+                          note="; ".join(s for s in (note, extra) if s)))
+        details[f"friction={fmt(mu)}"] = {
+            "porosity": p, xkey: xs.tolist(), "rate_per_z": ys.tolist(),
+            "exponent": value, "stderr": stderr}
+    if not by_mu:
+        out.append(number(f"{xname}_exponent", label, math.nan, paper_value,
+                          note="no run with a rate curve"))
+    if len(by_mu) >= 2:  # the effect of friction at equal x
+        n, details["friction_ratio"] = _friction_ratio(data, by_mu, xkey, p_all, note_all,
+                                                       target)
+        out.append(n)
+    return out, details
+
+
+def summary_b(data: SetData) -> tuple[list, dict]:
+    """Set B's numbers: the stress exponent n of rate ~ stress^n per friction, and the
+    friction ratio."""
+    paper = PAPER["B"]
+    return exponent_numbers(data, "stress", "stress", paper["stress_exponent"],
+                            paper["stress_exponent_stderr"],
+                            "stress exponent n of rate ~ stress^n")
