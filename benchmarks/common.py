@@ -1,4 +1,4 @@
-"""Shared pieces of the benchmarks: the packing, its parameters, tiling, machine facts.
+"""Shared pieces of the benchmarks: the packing, tiling, ipsdem's config, machine facts.
 
 The reference packing is ``benchmarks/data/dense4500.csv`` (columns x, y, z, r,
 written with ``repr``, so it reads back bit for bit) with the box beside it in
@@ -11,6 +11,11 @@ has the same size and six contacts a sphere, but is not a random packing.
 Other sizes (:func:`packing_of_size`): periodic tilings of the packing in x and
 y (same density, same contacts), or below 4,500 spheres a periodic crop loaded
 again to the packing's stress (:func:`crop`).
+
+ipsdem's parameters are never packed by hand here: :func:`ipsdem_config` writes the
+benchmark's configuration of a packing (a ``file`` sample, the periodic box, the
+material, one phase), and :func:`make_simulation` and :func:`make_state` build it with
+ipsdem's own config and simulation code.
 """
 
 from __future__ import annotations
@@ -181,8 +186,8 @@ def reload_packing(p: Packing, stress: float, damping: float = 0.1, block: int =
                    max_blocks: int = 200) -> Packing:
     """``p`` pressed by the top plane under a servo to ``stress`` until it has settled.
 
-    ipsdem's own servo law (gain factor 0.2, its default speed limit), local
-    damping ``damping``, friction :data:`RELOAD_FRICTION`, no pressure
+    ipsdem's own servo law (a ``load`` phase: gain factor 0.2, its default speed limit),
+    local damping ``damping``, friction :data:`RELOAD_FRICTION`, no pressure
     solution, one thread (deterministic).  Settled: after at least 5 blocks of
     ``block`` steps, the stress within 1 % of the target and the top plane
     moved less than 1e-5 of the height over the last block.  Returns the
@@ -190,20 +195,12 @@ def reload_packing(p: Packing, stress: float, damping: float = 0.1, block: int =
     the planes fixed).
     """
     from ipsdem import params as P
-    from ipsdem.state import State
 
     set_threads(1)
-    par, box = make_par_box(p, pressure_solution=False)
-    par[P.MU] = RELOAD_FRICTION
-    par[P.DAMPING] = damping
-    r_mean = float(p.r.mean())
-    dt = par[P.DT]
-    t_c = dt / DT_FACTOR
-    box[P.TOP_MODE] = P.TOP_SERVO
-    box[P.SIGMA_TARGET] = stress
-    box[P.GAIN] = 0.2 * (2.0 * r_mean) ** 2 / (STIFFNESS * dt)
-    box[P.VMAX] = stress * (2.0 * r_mean) ** 2 / (STIFFNESS * t_c)
-    st = State.create(p.x, p.r, DENSITY, par, box)
+    phase = {"name": "reload", "kind": "load", "stress": float(stress), "damping": damping,
+             "friction": RELOAD_FRICTION, "approach": False,
+             "until": {"steps": block * max_blocks}}
+    st = make_simulation(p, pressure_solution=False, phase=phase).state
     for k in range(max_blocks):
         z0 = st.box[P.ZTOP]
         st.advance(block)
@@ -279,46 +276,101 @@ def time_step(r: np.ndarray) -> float:
     return DT_FACTOR * math.sqrt(m_min / STIFFNESS)
 
 
-def make_par_box(p: Packing, pressure_solution: bool = True, inner_list: bool = True):
-    """Packed ``par`` and ``box`` for the benchmark: linear springs, friction 0.6, walls
-    frictionless, no damping, no gravity, top plane fixed; diffusion-controlled pressure
-    solution at sphere-sphere contacts when asked; the inner list's margin ipsdem's default
-    (``inner_list``) or none (one list, within the skin)."""
+def write_packing(p: Packing, path: str | Path) -> Path:
+    """``p``'s spheres as a CSV sample (``x,y,z,r``, full precision: it reads back bit for
+    bit), for ``[sample] source = "file"``."""
+    path = Path(path)
+    with open(path, "w") as fh:
+        fh.write("x,y,z,r\n")
+        for (x, y, z), r in zip(p.x.tolist(), p.r.tolist()):
+            fh.write(f"{x!r},{y!r},{z!r},{r!r}\n")
+    return path
+
+
+def ipsdem_config(p: Packing, sample: str | Path, pressure_solution: bool = True,
+                  update: str = "explicit", friction: float = FRICTION,
+                  contact_point: str = "plane", dt: float | None = None,
+                  phase: dict | None = None, steps: int = 1,
+                  threads: int | None = None) -> dict:
+    """The benchmark's ipsdem configuration (a dict for :func:`ipsdem.config.parse_config`,
+    or TOML for ``ipsdem run``) for packing ``p`` read from the CSV ``sample``.
+
+    Linear springs, friction 0.6, walls frictionless, no damping, no gravity; one
+    ``fixed`` phase of ``steps`` steps (both planes fixed) unless ``phase`` gives another;
+    diffusion-controlled pressure solution at sphere-sphere contacts when asked, with the
+    paper's explicit update of the dissolved overlap unless ``update`` says
+    ``"implicit"`` (the figures of ``archive.md`` are the explicit update's); the time
+    step ``dt`` or ``DT_FACTOR t_c``; skin ``SKIN_FACTOR r_min`` with the inner list's
+    default margin.  The blow-up guard's speed is set far above any benchmark's
+    (it is a check, not a cost).
+    """
+    ps = ({"law": "diffusion", "prefactor": PS_C, "z": PS_Z, "update": update}
+          if pressure_solution else {"law": "off", "update": update})
+    run = {"skin": SKIN_FACTOR * float(p.r.min()), "max_speed": 1e6, "max_overlap": 0.5}
+    if dt is None:
+        run["dt_factor"] = DT_FACTOR
+    else:
+        run["dt"] = float(dt)
+    if threads is not None:
+        run["threads"] = int(threads)
+    if phase is None:
+        phase = {"name": "benchmark", "kind": "fixed", "until": {"steps": int(steps)}}
+    phase = dict(phase)
+    phase.setdefault("pressure_solution", bool(pressure_solution))
+    return {
+        "sample": {"source": "file", "path": str(sample), "format": "csv"},
+        "domain": {"lateral": "periodic", "size": [p.lx, p.ly], "bottom": p.zbot,
+                   "top": p.ztop},
+        "material": {"density": DENSITY, "normal_stiffness": STIFFNESS,
+                     "shear_stiffness": STIFFNESS, "friction": friction,
+                     "contact_point": contact_point},
+        "walls": {"stiffness": STIFFNESS, "shear_stiffness": STIFFNESS,
+                  "friction": WALL_FRICTION},
+        "pressure_solution": ps,
+        "phase": [phase],
+        "run": run,
+    }
+
+
+def make_simulation(p: Packing, **config):
+    """An :class:`ipsdem.simulation.Simulation` of :func:`ipsdem_config` on ``p`` (through a
+    temporary CSV sample), its first phase applied: ``sim.state`` is ready to advance."""
+    import tempfile
+
+    from ipsdem.config import parse_config
+    from ipsdem.simulation import Simulation
+
+    with tempfile.TemporaryDirectory(prefix="ipsdem-bench-sample-") as tmp:
+        csv = write_packing(p, Path(tmp) / "packing.csv")
+        cfg = parse_config(ipsdem_config(p, csv, **config))
+        sim = Simulation(cfg)
+    sim.apply_phase(cfg.phase[0])
+    return sim
+
+
+def make_state(p: Packing, pressure_solution: bool = True, inner_list: bool = True,
+               **config):
+    """A state of ``p`` at rest, built by ipsdem's own config and simulation code
+    (:func:`make_simulation`); ``config`` as :func:`ipsdem_config`.  Without
+    ``inner_list`` the step is given every pair within the skin (one list): a config
+    cannot ask for that (``run.list_margin`` lies in (0, skin)), so the margin is set to
+    0 in the state's parameters, its lists built again and its forces evaluated."""
     from ipsdem import params as P
-    from ipsdem.neighbors import MARGIN_OF_SKIN
 
-    par = P.empty_par()
-    box = P.empty_box()
-    par[P.KN] = STIFFNESS
-    par[P.KS] = STIFFNESS
-    par[P.MU] = FRICTION
-    par[P.KWN] = STIFFNESS
-    par[P.KWS] = STIFFNESS
-    par[P.MUW] = WALL_FRICTION
-    par[P.DT] = time_step(p.r)
-    par[P.SKIN] = SKIN_FACTOR * float(p.r.min())
-    par[P.MARGIN] = MARGIN_OF_SKIN * par[P.SKIN] if inner_list else 0.0
-    par[P.MAX_SPEED] = 1e6
-    par[P.MAX_OVERLAP] = 0.5
-    if pressure_solution:
-        par[P.PS_LAW] = P.PS_DIFFUSION
-        par[P.PS_C] = PS_C
-        par[P.PS_Z] = PS_Z
-    box[P.LATERAL] = P.LATERAL_PERIODIC
-    box[P.LX] = p.lx
-    box[P.LY] = p.ly
-    box[P.ZBOT] = p.zbot
-    box[P.ZTOP] = p.ztop
-    box[P.AREA] = p.lx * p.ly
-    box[P.TOP_MODE] = P.TOP_FIXED
-    return par, box
+    st = make_simulation(p, pressure_solution=pressure_solution, **config).state
+    if not inner_list:
+        st.par[P.MARGIN] = 0.0
+        st.rebuild()
+        st.evaluate()
+    return st
 
 
-def make_state(p: Packing, pressure_solution: bool = True, inner_list: bool = True):
-    from ipsdem.state import State
-
-    par, box = make_par_box(p, pressure_solution, inner_list)
-    return State.create(p.x, p.r, DENSITY, par, box)
+def make_par_box(p: Packing, pressure_solution: bool = True, inner_list: bool = True,
+                 **config):
+    """Copies of the packed ``par`` and ``box`` of :func:`make_state` (for
+    ``State.create`` where the state must be built on its own, as the memory child)."""
+    st = make_state(p, pressure_solution, inner_list, **config)
+    return st.par.copy(), st.box.copy()
 
 
 _PARALLEL_MIN = None  # ipsdem's own threshold, restored on one thread

@@ -11,7 +11,7 @@ thread alone):
 - a latency-bound loop (one dependent chain), which leaves them idle most of the time: about
   2x in either case.
 
-ipsdem's pair pass is port-bound (the step section of ``RESULTS.md``), LAMMPS's pair loop,
+ipsdem's pair pass is port-bound (the step section of ``archive.md``), LAMMPS's pair loop,
 one pair at a time, much less so: a port-bound scaling well below 2 explains a 2-thread
 figure of ipsdem's that gains little over its 1-thread one while LAMMPS's 2 ranks still
 gain 1.8x.

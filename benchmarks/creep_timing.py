@@ -6,13 +6,15 @@
 Runs ``ipsdem run`` on ``time_to_solution/make_X.toml`` (the sample: skipped when DIR
 already holds ``made_X.h5``, or when ``--sample`` gives one) and then on
 ``creep_X.toml``, each in a process of its own, in DIR (default
-``time_to_solution/runs``).  Prints the machine, the load average and whether the two
+``time_to_solution/runs``). Prints the machine, the load average and whether the two
 threads had a core each (``core_probe.py``) before and after, and for each run its
-steps, the run's own wall time (its summary line) and the whole process's.  The
-targets (``RESULTS.md``): set B's creep, 42 % to 30 %, within 5 minutes; set A's creep from
-40 % to 30 % within 30 minutes, counted as its share of the run's steps from the first
-sample at or below 40 %.  ``--creep-steps N`` stops the creep after N steps (a check
-that the script runs; no target applies).
+steps, the run's own wall time (the results file's ``wall_seconds``, the summary line's
+figure) and the whole process's. The targets (``cases.toml``; the history in
+``archive.md``): set B's creep, 42 % to 30 %, within 5 minutes; set A's creep from 40 %
+to 30 % within 30 minutes, counted as its share of the run's steps from the first sample
+at or below 40 %. ``--creep-steps N`` stops the creep after N steps (a check that the
+script runs; no target applies). The harness runs the same as its cases ``creep_B`` and
+``creep_A`` (``cases.toml``).
 """
 
 from __future__ import annotations
@@ -42,10 +44,16 @@ TARGETS = {"B": (300.0, None), "A": (1800.0, 0.40)}
 SUMMARY = re.compile(r"complete: (\d+) steps, .*, ([0-9.]+) s wall")
 
 
-def run_ipsdem(config: Path, output: Path, threads: int) -> dict:
-    """``ipsdem run CONFIG -o OUTPUT`` in a process of its own: its steps and wall times."""
+def run_ipsdem(config: Path, output: Path, threads: int | None) -> dict:
+    """``ipsdem run CONFIG -o OUTPUT`` in a process of its own: its steps and wall times.
+
+    ``run_seconds`` is the run's own wall time (the results file's ``wall_seconds``, the
+    summary line's figure to full precision), ``whole_seconds`` the whole process's;
+    ``threads`` None leaves the config's ``run.threads``."""
     cmd = [sys.executable, "-m", "ipsdem.cli", "run", str(config), "-o", str(output),
-           "--threads", str(threads), "-q", "--overwrite"]
+           "-q", "--overwrite"]
+    if threads is not None:
+        cmd += ["--threads", str(threads)]
     t0 = time.perf_counter()
     out = subprocess.run(cmd, cwd=output.parent, capture_output=True, text=True)
     whole = time.perf_counter() - t0
@@ -54,7 +62,10 @@ def run_ipsdem(config: Path, output: Path, threads: int) -> dict:
     m = SUMMARY.search(out.stdout)
     if m is None:
         raise SystemExit(f"no summary line in the output of {config.name}:\n{out.stdout[-2000:]}")
-    return {"steps": int(m.group(1)), "run_seconds": float(m.group(2)), "whole_seconds": whole}
+    run_seconds = ipsdem.read_results(output).wall_seconds
+    return {"steps": int(m.group(1)),
+            "run_seconds": float(m.group(2)) if run_seconds is None else float(run_seconds),
+            "whole_seconds": whole}
 
 
 def timed_share(results: Path, start_porosity: float | None) -> tuple[float, int | None]:

@@ -18,14 +18,15 @@ divided by ``steps * N``, on each thread count (more than one: the parallel
 loop at every size); each size's figure is also given relative to the
 4,500-sphere one of the same run and thread count (4,500 is always measured).
 
-Memory: for each size a child process imports ipsdem, compiles (or loads)
-both loops on a tiny system (and so starts the parallel loop's threads), reads the system's positions and radii (handed
-over in a file), then
-records its resident set (VmRSS) and resets its peak (VmHWM, via
-``/proc/self/clear_refs``); it then builds the state, advances it and forces
-one more neighbour-list build.  ``(peak - baseline) / N`` is the memory per
-sphere.  Where the peak cannot be reset, ``ru_maxrss`` after minus before
-is used (then a compilation peak above the run's can hide small sizes).
+Memory: for each size a child process imports ipsdem, compiles (or loads) both
+loops on a tiny system (and so starts the parallel loop's threads), reads the
+system's positions and radii and its parameters, built by ipsdem's config code
+in the parent (``common.make_par_box``; all handed over in a file), then records
+its resident set (VmRSS) and resets its peak (VmHWM, via
+``/proc/self/clear_refs``); it then builds the state, advances it and forces one
+more neighbour-list build. ``(peak - baseline) / N`` is the memory per sphere.
+Where the peak cannot be reset, ``ru_maxrss`` after minus before is used (then a
+compilation peak above the run's can hide small sizes).
 
 Compilation: the loops are compiled by numba with ``cache=True``, so a fresh
 process loads machine code from disk.  ``--compile-check`` (on by default)
@@ -52,10 +53,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import (  # noqa: E402
+    DENSITY,
     describe_machine,
     lattice_packing,
     load_average,
     machine_info,
+    make_par_box,
     make_state,
     median,
     packing_of_size,
@@ -122,13 +125,14 @@ def _warm(threads: int) -> None:
 
 
 def memory_child(path: str, threads: int, steps: int) -> dict:
-    import ipsdem.state  # noqa: F401
-    from common import Packing
+    from ipsdem.state import State
 
     _warm(threads)
+    # the positions, radii and the parameters that ipsdem's config code built for them
+    # (common.make_par_box, in the parent): this process builds only the state, after the
+    # baseline, so that no other state's memory can be reused by it
     with np.load(path) as z:
-        p = Packing(z["x"].copy(), z["r"].copy(), float(z["lx"]), float(z["ly"]),
-                    float(z["zbot"]), float(z["ztop"]))
+        x, r, par, box = (z[k].copy() for k in ("x", "r", "par", "box"))
     gc.collect()
     base_rss = _status("VmRSS")
     base_max = _maxrss()
@@ -140,7 +144,7 @@ def memory_child(path: str, threads: int, steps: int) -> dict:
             method = "hwm"
     except OSError:
         pass
-    st = make_state(p)
+    st = State.create(x, r, DENSITY, par, box)
     st.advance(steps)
     st.rebuild()
     arrays = sum(v.nbytes for v in vars(st).values() if isinstance(v, np.ndarray))
@@ -156,7 +160,8 @@ def memory_child(path: str, threads: int, steps: int) -> dict:
 def run_memory(p, threads: int, steps: int, tmp: Path) -> dict:
     """Memory of ``p`` measured in a child process (the packing handed over in a file)."""
     path = tmp / f"packing{p.n}.npz"
-    np.savez(path, x=p.x, r=p.r, lx=p.lx, ly=p.ly, zbot=p.zbot, ztop=p.ztop)
+    par, box = make_par_box(p)
+    np.savez(path, x=p.x, r=p.r, par=par, box=box)
     cmd = [sys.executable, str(SCRIPT), "--child-memory", str(path), "--threads", str(threads),
            "--mem-steps", str(steps)]
     out = subprocess.run(cmd, capture_output=True, text=True)
@@ -170,7 +175,7 @@ def run_memory(p, threads: int, steps: int, tmp: Path) -> dict:
 
 def compile_child() -> dict:
     t0 = time.perf_counter()
-    import ipsdem.state  # noqa: F401
+    import ipsdem.simulation  # noqa: F401  (the state, the config: what make_state uses)
     from ipsdem import engine
 
     t_import = time.perf_counter() - t0

@@ -65,12 +65,10 @@ def ipsdem_round(p, threads: int, steps: int, warm: int, ps: bool | str = True,
     implicit update) or False; the step given the inner list (the default) or, without
     ``inner_list``, every pair within the skin."""
     from ipsdem import engine
-    from ipsdem import params as P
 
     set_threads(threads)
-    st = make_state(p, pressure_solution=bool(ps), inner_list=inner_list)
-    if ps == "implicit":
-        st.par[P.PS_UPDATE] = P.PS_UPDATE_IMPLICIT
+    st = make_state(p, pressure_solution=bool(ps), inner_list=inner_list,
+                    update="implicit" if ps == "implicit" else "explicit")
     contacts = state_contacts(st)
     st.advance(warm)
     st.rebuild()  # like LAMMPS's setup of a run: the timed run starts from a fresh list

@@ -225,8 +225,9 @@ def test_failed_checkpoint_write_keeps_the_previous_one(tmp_path, monkeypatch):
     assert not path.with_name(path.name + ".tmp").exists()
 
 
-def test_blow_up_names_step_particle_and_cause_and_keeps_checkpoint(tmp_path):
-    text = RUN.format(steps=10).replace("""[[phase]]
+def blow_up_config() -> str:
+    """A run whose top plane drives into the spheres far too fast: it blows up."""
+    return RUN.format(steps=10).replace("""[[phase]]
 kind = "hold"
 stress = 1e6
 pressure_solution = true
@@ -234,6 +235,10 @@ until = { steps = 10 }""", """[[phase]]
 kind = "move"
 velocity = -2000.0
 until = { steps = 5000 }""")
+
+
+def test_blow_up_names_step_particle_and_cause_and_keeps_checkpoint(tmp_path):
+    text = blow_up_config()
     out = tmp_path / "b.h5"
     with pytest.raises(BlowUpError) as info:
         Simulation(loads_config(text)).run(out, progress=False)
@@ -456,14 +461,7 @@ def test_a_blow_up_names_the_checkpoint_only_where_one_is_on_disk(tmp_path, monk
     from ipsdem.sweep import _error_message
 
     config = tmp_path / "b.toml"
-    config.write_text(RUN.format(steps=10).replace("""[[phase]]
-kind = "hold"
-stress = 1e6
-pressure_solution = true
-until = { steps = 10 }""", """[[phase]]
-kind = "move"
-velocity = -2000.0
-until = { steps = 5000 }"""))
+    config.write_text(blow_up_config())
     out = tmp_path / "b.h5"
     result = CliRunner().invoke(main, ["run", str(config), "-o", str(out), "-q"])
     assert result.exit_code == 1 and "numerical blow-up" in result.output

@@ -1,4 +1,4 @@
-"""The quasi-static study of benchmarks/quasi_static.py, end to end on a small sample."""
+"""The quasi-static study of studies/quasi_static.py, end to end on a small sample."""
 
 import importlib.util
 import json
@@ -41,7 +41,7 @@ sample_every = 1000
 @pytest.fixture(scope="module")
 def study():
     spec = importlib.util.spec_from_file_location("quasi_static",
-                                                  ROOT / "benchmarks" / "quasi_static.py")
+                                                  ROOT / "studies" / "quasi_static.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

@@ -462,7 +462,7 @@ class Config(_Model):
 
 
 #: memory of a run a sphere, neighbour lists and contact history included (measured up to
-#: 189,000 spheres: under 2 KB, benchmarks/RESULTS.md), with room for the samples in memory
+#: 189,000 spheres: under 2 KB, benchmarks/archive.md), with room for the samples in memory
 BYTES_PER_SPHERE = 4096
 
 

@@ -243,7 +243,7 @@ NGATHER = 14
 #: distance between two inputs' rows in a thread's flat gather buffer: a compile-time
 #: constant, so that all 14 rows are addressed from one register (a 2-D buffer's rows each
 #: take a pointer of their own, which the vectorised loop spills: 1-5 % of a step on a
-#: 4-wide AVX2 machine, benchmarks/RESULTS.md)
+#: 4-wide AVX2 machine, benchmarks/archive.md)
 GROW = PIECE + PIECE_PAD
 
 
@@ -253,7 +253,7 @@ def _pair_gather(k0, k1, pi, pj, q, g):
 
     Compiled without the no-alias flag, so that it stays a loop of scalar loads:
     on the machines measured these beat the vector gather instructions the
-    compiler would otherwise use (see ``benchmarks/RESULTS.md``).  It prefetches
+    compiler would otherwise use (see ``benchmarks/archive.md``).  It prefetches
     the records of the partners ``AHEAD`` pairs on: in large systems they are
     not in the caches, and the loop would otherwise wait for each.
     """

@@ -218,7 +218,7 @@ def build_pairs(x, r, box, skin):
 #: the inner list's margin as a fraction of the skin, unless the configuration sets it
 #: (``run.list_margin``): on the dense benchmark packing it keeps 75 % of the outer list's
 #: pairs where only the touching 68 % must be kept, and a smaller one picks more often
-#: than it saves (the pair counts and the cost of a pick: ``benchmarks/RESULTS.md``)
+#: than it saves (the pair counts and the cost of a pick: ``benchmarks/archive.md``)
 MARGIN_OF_SKIN = 0.1
 
 

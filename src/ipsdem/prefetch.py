@@ -4,7 +4,7 @@ Numba has no prefetch of its own; :func:`prefetch` emits LLVM's
 ``llvm.prefetch`` intrinsic for the address of ``arr[row, col]``.  It changes
 no value, only when a cache line arrives: the pair pass's gather uses it for
 the packed records of partners some pairs ahead, which from about 50,000
-spheres on no longer sit in the caches (see ``benchmarks/RESULTS.md``).
+spheres on no longer sit in the caches (see ``benchmarks/archive.md``).
 """
 
 from llvmlite import ir

@@ -154,7 +154,7 @@ class State:
         The clock restarts at zero; masses follow the new density.  The top plane keeps
         its velocity as the spheres keep theirs: stopping it where a run was saved would
         unload a sample that is still compacting (at 38 % porosity in creep, the wall
-        stress fell by 15 % within ten steps; ``benchmarks/RESULTS.md``).
+        stress fell by 15 % within ten steps; ``benchmarks/archive.md``).
         """
         st = State(**{f: (v.copy() if isinstance(v, np.ndarray) else v)
                       for f, v in self.__dict__.items()})

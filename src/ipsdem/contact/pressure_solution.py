@@ -49,7 +49,7 @@ def dissolution_step(rate: float, dt: float, fn: float, kn: float, implicit: boo
     exceeds ``Fn / kn`` it dissolves more than the elastic overlap and opens a gap in a
     loaded contact.  That happens at every contact of area below ``sqrt(C Z kn dt)``
     (diffusion), so at every contact as it forms, where the gap it opens does not shrink
-    with ``dt`` (derived; ``benchmarks/RESULTS.md``).
+    with ``dt`` (derived; ``benchmarks/archive.md``).
     """
     growth = rate * dt
     if implicit and growth > 0.0:

@@ -1,19 +1,20 @@
 """Mechanics against LAMMPS: the same packing, the same steps, the same final state?
 
-    python benchmarks/lammps_match.py [--lammps-venv PATH] [--steps 500] [--dt 2e-5]
-                                      [--threads 1] [--json FILE]
+    python studies/lammps_match.py [--lammps-venv PATH] [--steps 500] [--dt 2e-5]
+                                   [--threads 1] [--json FILE]
 
-The reference packing (``data/dense4500.csv``, 4,500 spheres at 37 % porosity, overlaps up
-to 0.0074 r) is released from rest between fixed frictionless planes, with no gravity, no
-damping and no pressure solution, and run for ``--steps`` steps in ipsdem and in LAMMPS
-(``gran/hooke/history``, linear springs ``kn = kt``, the planes as ``fix wall/gran
-granular``; ``lammps_runner.py``).  For each case (frictionless, and friction 0.6 with
-each ``[material] contact_point``) it prints the relative difference of the translational
-kinetic energies at the end and the largest difference of a sphere's position and
-velocity.  Frictionless the two codes compute the same sums in another order, so they
-differ by rounding; with friction, ``contact_point = "radius"`` takes LAMMPS's contact
-point (each sphere's radius) and its order of the tangential spring's update, and
-``"plane"`` (ipsdem's default, the intersection circle's centre) differs by the lever arm.
+The benchmarks' reference packing (``benchmarks/data/dense4500.csv``, 4,500 spheres at
+37 % porosity, overlaps up to 0.0074 r) is released from rest between fixed frictionless
+planes, with no gravity, no damping and no pressure solution, and run for ``--steps``
+steps in ipsdem and in LAMMPS (``gran/hooke/history``, linear springs ``kn = kt``, the
+planes as ``fix wall/gran granular``; ``benchmarks/lammps_runner.py``). For each case
+(frictionless, and friction 0.6 with each ``[material] contact_point``) it prints the
+relative difference of the translational kinetic energies at the end and the largest
+difference of a sphere's position and velocity. Frictionless the two codes compute the
+same sums in another order, so they differ by rounding; with friction, ``contact_point =
+"radius"`` takes LAMMPS's contact point (each sphere's radius) and its order of the
+tangential spring's update, and ``"plane"`` (ipsdem's default, the intersection circle's
+centre) differs by the lever arm.
 """
 
 from __future__ import annotations
@@ -26,8 +27,12 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from common import FRICTION, make_state, reference_packing, set_threads
-from lammps_runner import find_lammps, input_script, parse_runs, write_data
+
+# the packing, its ipsdem config and the LAMMPS runner are the benchmarks' (benchmarks/)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+from common import FRICTION, make_state, reference_packing, set_threads  # noqa: E402
+from lammps_runner import find_lammps, input_script, parse_runs, write_data  # noqa: E402
 
 #: (label, sphere friction, contact_point)
 CASES = (
@@ -39,13 +44,8 @@ CASES = (
 
 def run_ipsdem(p, steps: int, dt: float, friction: float, contact_point: str):
     """Positions, velocities and masses after ``steps`` steps, in the packing's order."""
-    from ipsdem import params as P
-
-    st = make_state(p, pressure_solution=False)
-    st.par[P.DT] = dt
-    st.par[P.MU] = friction
-    st.par[P.CONTACT_POINT] = (P.CONTACT_RADIUS if contact_point == "radius"
-                               else P.CONTACT_PLANE)
+    st = make_state(p, pressure_solution=False, dt=dt, friction=friction,
+                    contact_point=contact_point)
     st.advance(steps)
     return st.by_id(st.x), st.by_id(st.v), st.by_id(st.m)
 

@@ -1,15 +1,15 @@
 """Is adaptive Z quasi-static?  rate* at a target inertial number against a tenth of it.
 
-    python benchmarks/quasi_static.py -o DIR [--seeds 0,1,2,3] [--levels 0.38,0.35,0.32]
-                                      [--window 0.005] [--inertial-number 1e-4] [--ratio 10]
-                                      [--fixed-z Z] [--workers 2] [--make CONFIG]
-                                      [--sample-every 200] [--analyse-only]
-                                      [--crossover 0.0025] [--crossover-levels 0.32,0.305]
-                                      [--quiet 2e-7] [--quiet-levels 0.38,0.305]
-                                      [--keep-complete] [--skip-time-star 2e-7]
-                                      [--sample-rate] [--bins 0.005] [--merge JSON]
+    python studies/quasi_static.py -o DIR [--seeds 0,1,2,3] [--levels 0.38,0.35,0.32]
+                                   [--window 0.005] [--inertial-number 1e-4] [--ratio 10]
+                                   [--fixed-z Z] [--workers 2] [--make CONFIG]
+                                   [--sample-every 200] [--analyse-only]
+                                   [--crossover 0.0025] [--crossover-levels 0.32,0.305]
+                                   [--quiet 2e-7] [--quiet-levels 0.38,0.305]
+                                   [--keep-complete] [--skip-time-star 2e-7]
+                                   [--sample-rate] [--bins 0.005] [--merge JSON]
 
-For each seed, a set-B sample is made (``time_to_solution/make_B.toml`` with
+For each seed, a set-B sample is made (``benchmarks/time_to_solution/make_B.toml`` with
 ``[run] seed``: 4,500 spheres of radius 0.5, periodic, friction 0.6, 1 MPa;
 ``--make`` for another sample: creep runs take its domain, material and the
 stress of its last phase) and crept with adaptive Z at ``--inertial-number`` from the start of creep
@@ -67,8 +67,8 @@ is (for states made by earlier versions of a study or by hand).  With
 The table is also written to ``DIR/quasi_static.json``; ``--merge`` adds the
 windows of such tables from earlier studies (other machines, other sessions)
 for the seeds that have none here, so that the ensemble can grow without
-keeping the states (``benchmarks/data/quasi_static/`` keeps the tables behind
-``RESULTS.md``).
+keeping the states (``studies/data/quasi_static/`` keeps the tables behind the
+quasi-static check of ``benchmarks/archive.md``).
 
 Cost on a 2-core machine with two workers (about 1,000 steps/s each on 4,500
 spheres): making a sample takes about 190,000 steps and creeping it to 38 %
@@ -92,8 +92,9 @@ from pathlib import Path
 import numpy as np
 import tomli_w
 
-HERE = Path(__file__).resolve().parent
-MAKE_B = HERE / "time_to_solution" / "make_B.toml"
+ROOT = Path(__file__).resolve().parents[1]
+#: set B's sample: the config of the time-to-solution benchmark's first step
+MAKE_B = ROOT / "benchmarks" / "time_to_solution" / "make_B.toml"
 
 # the dissolved overlap's update in every creep run of a study, the fixed-Z ones too
 UPDATE = "implicit"
