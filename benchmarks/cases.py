@@ -13,6 +13,7 @@ from __future__ import annotations
 import shutil
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import tomli_w
@@ -74,9 +75,11 @@ class Lammps(Case):
     ``gran/hooke/history``; ``granular``), ``mode`` (``serial``, ``omp``, ``mpi``) on
     ``cores``, with the benchmark's skin or (``skin = "margin"``) ipsdem's inner-list
     margin as its skin; each repetition a fresh process, ``steps`` timed steps after a
-    warm-up run of ``warmup``.  Skipped where LAMMPS is not found."""
+    warm-up run of ``warmup``.  ``process_s``: that process's whole wall time (start-up,
+    reading the data, the runs, exit), to set beside ``ipsdem run``'s as a user times both.
+    Skipped where LAMMPS is not found."""
 
-    metrics = (RATE,)
+    metrics = (RATE, Metric("process_s", "s", "lower"))
 
     def setup(self):
         from lammps_runner import SMALL_SKIN, Config, find_lammps, lammps_version, write_data
@@ -105,9 +108,10 @@ class Lammps(Case):
     def once(self):
         from lammps_runner import run_config
 
+        start = time.perf_counter()
         self.last = run_config(self.lmp, self.config, self.p, self.data, self.work,
                                int(self.params.get("warmup", 50)), int(self.params["steps"]))
-        return {RATE.name: self.last.rate}
+        return {RATE.name: self.last.rate, "process_s": time.perf_counter() - start}
 
     def facts(self):
         out = {"n": self.p.n, "lammps": getattr(self.lmp, "version", "?")}

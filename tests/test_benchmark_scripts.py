@@ -301,8 +301,12 @@ def test_the_case_table_builds_and_selects_baselines(bench_modules):
     assert harness.select(specs, ["ipsdem_2t"], baselines=False) == ["ipsdem_2t"]
     assert set(harness.select(specs, ["memory"])) == {"memory_n4500", "memory_n72000",
                                                       "memory_n200000"}
-    assert set(harness.select(specs, ["lammps"])) == {n for n in specs
-                                                      if n.startswith("lammps_")}
+    assert set(harness.select(specs, ["lammps"])) == {n for n, spec in specs.items()
+                                                      if spec["kind"] == "lammps"}
+    assert "whole_lammps_mpi_2" in harness.select(specs, ["lammps"])
+    # the whole-process comparison brings its LAMMPS baseline along
+    assert harness.select(specs, ["whole_ipsdem_2t"]) == ["whole_ipsdem_2t",
+                                                         "whole_lammps_mpi_2"]
     with pytest.raises(KeyError):
         harness.select(specs, ["no_such_case"])
 
