@@ -306,3 +306,136 @@ def test_export_lammps_from_results(run_results, tmp_path):
     assert np.array_equal(read_lammps_data(out0)[0], res.snapshots[0]["position"])
     with pytest.raises(IndexError):
         export_lammps(path, tmp_path / "x.data", snapshot=len(res.snapshots))
+
+
+# ---------------------------------------------------------------- the snapshots' box
+def _drop_box(src, dst):
+    """A copy of results file ``src`` as a file written before snapshots held their box."""
+    import shutil
+
+    import h5py
+
+    from ipsdem.io.results import BOX_ATTRS
+
+    shutil.copyfile(src, dst)
+    with h5py.File(dst, "a") as h5:
+        for g in h5["snapshots"].values():
+            for name in BOX_ATTRS:
+                if name in g.attrs:
+                    del g.attrs[name]
+    return dst
+
+
+def test_snapshot_box_is_the_state_box_and_a_run_from_a_checkpoint_exports_with_it(
+        run_results, tmp_path, monkeypatch):
+    """A run whose sample is another run's checkpoint has a box its config does not
+    state (no ``domain.size``, no lattice): its snapshots hold the box of the state at
+    their step, and the VTK, LAMMPS and slice exports take it from there."""
+    from ipsdem import params as P
+    from ipsdem.io.lammps import snapshot_box
+    from ipsdem.io.results import Box
+    from ipsdem.io.vtk import snapshot_period
+    from ipsdem.plotting import run_plot
+
+    first, _ = run_results
+    text = f"""
+[sample]
+source = "checkpoint"
+path = "{first}"
+[domain]
+lateral = "periodic"
+[[phase]]
+name = "hold"
+kind = "hold"
+stress = 1e6
+until = {{ steps = 400 }}
+[output]
+sample_every = 100
+snapshot_every = 200
+"""
+    seen = []
+    original = Simulation.snapshot
+
+    def spy(self, writer, phase_index):  # the state's box at each snapshot
+        seen.append((self.state.step, self.state.box.copy()))
+        original(self, writer, phase_index)
+
+    monkeypatch.setattr(Simulation, "snapshot", spy)
+    path = tmp_path / "follow.h5"
+    Simulation(loads_config(text)).run(path, progress=False)
+    res = read_results(path)
+    assert len(res.snapshots) == len(seen) >= 2
+    for snap, (step, box) in zip(res.snapshots, seen):
+        assert snap["step"] == step
+        assert snap.box is snap["box"] and isinstance(snap.box, Box)
+        assert snap.box == Box.from_state(box)
+        assert snap.box.lateral == "periodic" and snap.box.cylinder_radius is None
+        assert (snap.box.lx, snap.box.ly, snap.box.bottom, snap.box.top) == (
+            box[P.LX], box[P.LY], box[P.ZBOT], box[P.ZTOP])
+        assert snap["lx"] == box[P.LX] and snap["top"] == box[P.ZTOP]  # the attributes
+    box = res.snapshots[-1].box
+    assert box.period == (6.0, 6.0)  # the 3 x 3 lattice of radius 1 of the first run
+    # the config alone does not know the box
+    assert lateral_period(res.config) is None and run_plot.periodic_size(res) is None
+    snap = res.snapshots[-1]
+    assert snapshot_period(snap, res.config) == (6.0, 6.0)
+    assert run_plot.snapshot_period(res, snap) == (6.0, 6.0)
+    # LAMMPS: the periodic box in x and y, the planes in z
+    out = export_lammps(path, tmp_path / "follow.data")
+    lines = out.read_text().splitlines()
+    assert "0.0 6.0 xlo xhi" in lines and "0.0 6.0 ylo yhi" in lines
+    assert f"{box.bottom!r} {box.top!r} zlo zhi" in lines
+    np.testing.assert_array_equal(snapshot_box(snap), [[0, 6], [0, 6], [box.bottom, box.top]])
+    x, r = read_lammps_data(out)
+    assert np.array_equal(x, snap["position"]) and np.array_equal(r, snap["radius"])
+    assert np.all((x[:, 2] > box.bottom) & (x[:, 2] < box.top))
+    # VTK: every contact line ends at the image of j touching i
+    written = export_vtk(path, tmp_path / "vtk")
+    for k in range(len(res.snapshots)):
+        _, arrays = read_vtu(written[2 * k + 1])
+        s = res.snapshots[k]
+        pts = arrays["Points"]["points"]
+        np.testing.assert_allclose(pts[1::2], contact_end_points(s, (6.0, 6.0)), atol=0)
+    paths = run_plot.plot_slice(res, -1, tmp_path / "plots")
+    assert any(p.suffix == ".png" for p in paths)
+
+
+def test_a_file_without_the_box_attributes_exports_from_its_config(run_results, tmp_path):
+    """Files written before snapshots held their box: ``snap.box`` is None and the
+    exports rebuild the box from the config as before (z from the spheres' extent)."""
+    from ipsdem.io.lammps import run_box
+    from ipsdem.plotting import run_plot
+
+    path, res = run_results
+    old = _drop_box(path, tmp_path / "old.h5")
+    res_old = read_results(old)
+    assert all(s.box is None and s["box"] is None and "lx" not in s
+               for s in res_old.snapshots)
+    # VTK: the same files as from the file with the box (the config's box is the same)
+    new_files = export_vtk(path, tmp_path / "new")
+    old_files = export_vtk(old, tmp_path / "old")
+    for a, b in zip(new_files, old_files):
+        if a.suffix == ".vtu":
+            assert a.read_bytes() == b.read_bytes()
+    # LAMMPS: the config's lateral box, z the spheres' extent
+    snap = res_old.snapshots[-1]
+    out = export_lammps(old, tmp_path / "old.data")
+    lines = out.read_text().splitlines()
+    assert "0.0 6.0 xlo xhi" in lines and "0.0 6.0 ylo yhi" in lines
+    zlo, zhi = run_box(res_old.config, snap["position"], snap["radius"])[2].tolist()
+    assert f"{zlo!r} {zhi!r} zlo zhi" in lines
+    assert np.array_equal(read_lammps_data(out)[0], snap["position"])
+    # the slice: the config's box
+    assert run_plot.snapshot_period(res_old, snap) == (6.0, 6.0)
+    assert run_plot.plot_slice(res_old, -1, tmp_path / "plots")
+    # a file with some snapshots with and some without (an older run resumed): each its own
+    import h5py
+
+    with h5py.File(old, "a") as h5:
+        src = read_results(path).snapshots[0].box.attrs()
+        for name, value in src.items():
+            h5["snapshots/0"].attrs[name] = value
+    mixed = read_results(old)
+    assert mixed.snapshots[0].box == res.snapshots[0].box
+    assert mixed.snapshots[-1].box is None
+    export_vtk(old, tmp_path / "mixed")

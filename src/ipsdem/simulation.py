@@ -532,7 +532,9 @@ class Simulation:
                      "velocity": st.by_id(st.v)}
         attrs = {"time": st.time, "porosity": obs.porosity(st), "step": st.step,
                  "phase": phase_index}
-        writer.snapshot(particles, obs.contacts(st), attrs)
+        # the box at this step (a run from another's checkpoint has a box its config does
+        # not state): readers take it from the snapshot, not from the config
+        writer.snapshot(particles, obs.contacts(st), attrs, box=st.box)
 
     @property
     def columns(self) -> tuple[str, ...]:
@@ -842,25 +844,30 @@ def _damage(results: Path, kind: str, detail: str, ck: Checkpoint) -> str | None
         return "is missing"
     if kind == "damaged":
         return f"is {detail}"
-    import h5py
+    from ipsdem.io.results import read_info
 
     want = len(next(iter(ck.timeseries.values()), ()))
+    try:  # the file's counts and attributes only, through io (not its time series)
+        info = read_info(results)
+    except ResultsError as err:
+        return f"is damaged ({err.reason or err})"
+    if info.status != "complete":
+        return f"was left '{info.status}' (the run stopped before it closed it)"
+    if info.samples is None:
+        return "is damaged (it has no time series)"
+    if info.samples < want:
+        return f"holds {info.samples} of the run's {want} samples"
     try:
-        with h5py.File(results, "r", locking=False) as h5:
-            status = str(h5.attrs.get("status", "unknown"))
-            if status != "complete":
-                return f"was left '{status}' (the run stopped before it closed it)"
-            have = min((len(ds) for ds in h5["timeseries"].values()), default=0)
-            if have < want:
-                return f"holds {have} of the run's {want} samples"
-            nsnap = int(ck.progress["nsnap"])
-            # a file rebuilt before says how many it could not recover
-            if len(h5["snapshots"]) + int(h5.attrs.get("lost_snapshots", 0)) < nsnap:
-                return f"holds {len(h5['snapshots'])} of the run's {nsnap} snapshots"
-            if "phase_ends" not in h5.attrs:
-                return "lacks what ended each phase"
-    except (OSError, KeyError, ValueError, RuntimeError) as err:
+        nsnap = int(ck.progress["nsnap"])
+    except (KeyError, ValueError, TypeError) as err:
         return f"is damaged ({err})"
+    if info.snapshots is None:
+        return "is damaged (it has no snapshots group)"
+    # a file rebuilt before says how many it could not recover
+    if info.snapshots + info.lost_snapshots < nsnap:
+        return f"holds {info.snapshots} of the run's {nsnap} snapshots"
+    if info.phase_ends is None:
+        return "lacks what ended each phase"
     return None
 
 

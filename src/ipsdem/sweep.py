@@ -37,7 +37,7 @@ import click
 
 from ipsdem.config import Config, ConfigError, loads_config, parse_config
 from ipsdem.io.checkpoint import checkpoint_path
-from ipsdem.io.results import ResultsError
+from ipsdem.io.results import ResultsError, read_attrs, read_info
 
 __all__ = ["CaseResult", "SweepError", "expand", "local_cluster", "make_cases", "outcome_table",
            "parse_vary", "plan_case", "run_case", "run_sweep", "sweep_command"]
@@ -245,20 +245,6 @@ def _same_config(toml_text: str, cfg: Config) -> bool:
         return False
 
 
-def _h5_attrs(path: Path, names: tuple[str, ...]) -> dict | None:
-    """Some attributes of an HDF5 file, or None when it is missing or unreadable."""
-    import h5py
-
-    if not path.exists():
-        return None
-    try:
-        with h5py.File(path, "r", locking=False) as h5:
-            return {n: (h5.attrs[n].decode() if isinstance(h5.attrs[n], bytes)
-                        else str(h5.attrs[n])) for n in names if n in h5.attrs}
-    except (OSError, KeyError, ValueError):
-        return None
-
-
 def plan_case(results: str | Path, cfg: Config) -> tuple[str, str]:
     """What to do with a case whose results file is ``results``: (action, reason).
 
@@ -271,11 +257,13 @@ def plan_case(results: str | Path, cfg: Config) -> tuple[str, str]:
     from ipsdem import __version__
 
     results = Path(results)
-    res = _h5_attrs(results, ("status", "config"))
+    # the two attributes only, through io (None where missing or unreadable): a plan
+    # reads no data, so a file whose data is damaged is planned as before
+    res = read_attrs(results, ("status", "config"))
     if res is not None and res.get("status") == "complete":
         if _same_config(res.get("config", ""), cfg):
             return "skip", "already complete"
-    ck = _h5_attrs(checkpoint_path(results), ("config", "progress", "ipsdem_version"))
+    ck = read_attrs(checkpoint_path(results), ("config", "progress", "ipsdem_version"))
     if ck is not None and _same_config(ck.get("config", ""), cfg):
         version = ck.get("ipsdem_version", "")
         try:
@@ -323,12 +311,8 @@ def _error_message(err: BaseException, results: Path) -> str:
 
 def _complete_line(results: Path) -> str:
     """The last sample of a complete results file, in the words of a run's summary."""
-    import h5py
-
-    try:
-        with h5py.File(results, "r", locking=False) as h5:
-            ts = h5["timeseries"]
-            last = {n: ts[n][-1] for n in ("step", "time", "porosity", "wall_stress")}
+    try:  # the last sample of each column through io, not the whole series
+        last = read_info(results).last
         return (f"complete: {int(last['step'])} steps, model time {last['time']:.6g} s, "
                 f"porosity {100 * last['porosity']:.3f} %, "
                 f"wall stress {last['wall_stress']:.6g} Pa")

@@ -42,16 +42,15 @@ def write_configs(p: SetPlan, out_dir: Path) -> list[Path]:
 def _recorded(results: Path) -> tuple[int | None, float | None]:
     """A results file's last step and its run's wall time over all its calls (None where
     the file, or the attribute, is missing)."""
-    import h5py
+    from ipsdem.io.results import ResultsError, read_info
 
-    try:
-        with h5py.File(results, "r", locking=False) as h5:
-            step = h5["timeseries"]["step"]
-            wall = h5.attrs.get("wall_seconds")
-            return (int(step[-1]) if step.shape[0] else 0,
-                    None if wall is None else float(wall))
-    except (OSError, KeyError):
+    try:  # through io: the last step and the attribute, not the time series
+        info = read_info(results)
+    except ResultsError:
         return None, None
+    if info.steps is None:  # no step series: as a file without it always was, unknown
+        return None, None
+    return info.steps, info.wall_seconds
 
 
 def _earlier_walls(out_dir: Path) -> dict:

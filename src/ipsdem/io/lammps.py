@@ -18,7 +18,7 @@ import numpy as np
 
 from ipsdem import __version__
 from ipsdem.config import ConfigError, CylinderDomain, PeriodicDomain, loads_config, periodic_size
-from ipsdem.io.results import read_results
+from ipsdem.io.results import Box, read_results
 
 
 def _floats(a) -> list[str]:
@@ -91,9 +91,10 @@ def run_box(config_text: str, position: np.ndarray, radius: np.ndarray) -> np.nd
 
     Periodic: ``[0, Lx] x [0, Ly]`` (``domain.size`` or the lattice's extent
     ``n (2 r + gap)``, as :func:`ipsdem.simulation.build_box`; positions are
-    wrapped into it); cylinder: ``[-R, R]`` in x and y.  The snapshot does not
-    hold the wall positions, so z is ``[min(z - r), max(z + r)]``.  Falls back to
-    :func:`sphere_bounds` in x and y when the box is unknown.
+    wrapped into it); cylinder: ``[-R, R]`` in x and y.  A snapshot of a file
+    written before snapshots held their box lacks the wall positions, so z is
+    ``[min(z - r), max(z + r)]``.  Falls back to :func:`sphere_bounds` in x and y
+    when the box is unknown.
     """
     bounds = sphere_bounds(position, radius)
     cfg = loads_config(config_text)
@@ -108,12 +109,32 @@ def run_box(config_text: str, position: np.ndarray, radius: np.ndarray) -> np.nd
     return bounds
 
 
+def snapshot_box(snapshot: dict, config_text: str = "") -> np.ndarray:
+    """Box bounds ``[[xlo, xhi], [ylo, yhi], [zlo, zhi]]`` for a snapshot of a run.
+
+    From the snapshot's box (``snapshot["box"]``, a :class:`ipsdem.io.results.Box`):
+    ``[0, Lx] x [0, Ly]`` (periodic) or ``[-R, R]`` (cylinder) in x and y, the bottom
+    and top planes in z (the sphere centres lie between them).  A snapshot without
+    one (a file written before snapshots held their box) has it from the run's config
+    by :func:`run_box`.
+    """
+    box = snapshot.get("box")
+    if isinstance(box, Box):
+        return box.bounds()
+    # an older file: the config's lateral box and the spheres' extent in z
+    return run_box(config_text, np.asarray(snapshot["position"], dtype=np.float64),
+                   np.asarray(snapshot["radius"], dtype=np.float64))
+
+
 def export_lammps(results_path: str | Path, out_path: str | Path, snapshot: int = -1) -> Path:
     """Write one snapshot of a results file (default the last) as a LAMMPS data file.
 
     Positions, radii and velocities (angular velocities are not stored in
     results files: written as zero) of the snapshot; density from the run's
-    ``material.density``; box from :func:`run_box`.  Returns the path.
+    ``material.density``; box from :func:`snapshot_box`: the snapshot's own box
+    (the periodic box or the cylinder's square in x and y, the bottom and top planes
+    in z), or for a file written before snapshots held it, :func:`run_box`.  Returns
+    the path.
     """
     res = read_results(results_path)
     count = len(res.snapshots)
@@ -129,4 +150,4 @@ def export_lammps(results_path: str | Path, out_path: str | Path, snapshot: int 
              f"time {float(snap.get('time', 0.0))!r} s, step {snap.get('step', '?')} "
              "(atom_style sphere)")
     return write_lammps_data(out_path, x, r, cfg.material.density, velocity=snap["velocity"],
-                             box=run_box(res.config, x, r), title=title)
+                             box=snapshot_box(snap, res.config), title=title)

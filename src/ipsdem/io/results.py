@@ -9,7 +9,10 @@ Layout::
                                    lost_snapshots (only in a file rebuilt from a finished
                                    run's checkpoint: the snapshots it could not recover)
     /timeseries/<name>      1-D datasets, one value per sample (see TIMESERIES)
-    /snapshots/<n>          attrs: time, porosity, step, phase
+    /snapshots/<n>          attrs: time, porosity, step, phase,
+                                   and the box at that step (see Box): lateral
+                                   ("periodic" or "cylinder"), lx, ly (periodic) or
+                                   cylinder_radius (cylinder), bottom, top
         position, radius, velocity             (particles)
         i, j, normal_force, tangential_force,  (sphere-sphere contacts)
         overlap, dissolved_overlap, contact_area
@@ -38,6 +41,7 @@ import h5py
 import numpy as np
 
 from ipsdem import __version__
+from ipsdem import params as P
 
 TIMESERIES = (
     "time",  # model time [s]
@@ -62,9 +66,88 @@ SNAPSHOT_PARTICLES = ("position", "radius", "velocity")
 SNAPSHOT_CONTACTS = ("i", "j", "normal_force", "tangential_force", "overlap",
                      "dissolved_overlap", "contact_area")
 
+#: the attributes of a snapshot that hold its box (a file written before snapshots held
+#: their box lacks them all)
+BOX_ATTRS = ("lateral", "lx", "ly", "cylinder_radius", "bottom", "top")
+
+
+@dataclass(frozen=True)
+class Box:
+    """The simulation box at a snapshot: its lateral boundary and its planes.
+
+    ``lateral`` is ``"periodic"`` (``lx``, ``ly``: the periodic lengths along x and
+    y, the box ``[0, lx) x [0, ly)``; ``cylinder_radius`` None) or ``"cylinder"``
+    (``cylinder_radius``: the rigid cylinder about the z axis; ``lx``, ``ly`` None);
+    ``bottom`` and ``top`` are the heights of the bottom and top planes [m].  Values
+    from the state's boundary record (:mod:`ipsdem.params`: ``LATERAL``, ``LX``,
+    ``LY``, ``RCYL``, ``ZBOT``, ``ZTOP``) at the snapshot's step.
+    """
+
+    lateral: str
+    bottom: float
+    top: float
+    lx: float | None = None
+    ly: float | None = None
+    cylinder_radius: float | None = None
+
+    @property
+    def period(self) -> tuple[float, float] | None:
+        """The periodic lengths ``(lx, ly)``; None for a cylinder."""
+        return (self.lx, self.ly) if self.lateral == "periodic" else None
+
+    def bounds(self) -> np.ndarray:
+        """``[[xlo, xhi], [ylo, yhi], [zlo, zhi]]``: ``[0, lx] x [0, ly]`` (periodic) or
+        ``[-R, R]^2`` (cylinder) laterally, ``[bottom, top]`` in z."""
+        if self.lateral == "periodic":
+            lateral = [[0.0, self.lx], [0.0, self.ly]]
+        else:
+            lateral = [[-self.cylinder_radius, self.cylinder_radius]] * 2
+        return np.array(lateral + [[self.bottom, self.top]], dtype=np.float64)
+
+    @classmethod
+    def from_state(cls, box: np.ndarray) -> "Box":
+        """The box of a state's packed boundary record ``box`` (length ``NBOX``)."""
+        common = {"bottom": float(box[P.ZBOT]), "top": float(box[P.ZTOP])}
+        if int(box[P.LATERAL]) == P.LATERAL_CYLINDER:
+            return cls("cylinder", cylinder_radius=float(box[P.RCYL]), **common)
+        return cls("periodic", lx=float(box[P.LX]), ly=float(box[P.LY]), **common)
+
+    def attrs(self) -> dict:
+        """The snapshot attributes that hold this box (those that apply to its lateral
+        boundary: a cylinder has no ``lx``, a periodic box no ``cylinder_radius``)."""
+        return {name: getattr(self, name) for name in BOX_ATTRS
+                if getattr(self, name) is not None}
+
+    @classmethod
+    def from_attrs(cls, attrs) -> "Box | None":
+        """The box that a snapshot's attributes hold; None for a snapshot without them
+        (written before snapshots held the box)."""
+        if "lateral" not in attrs:
+            return None
+        lateral = attrs["lateral"]
+        lateral = lateral.decode() if isinstance(lateral, bytes) else str(lateral)
+        return cls(lateral, **{name: float(attrs[name]) for name in BOX_ATTRS[1:]
+                               if name in attrs})
+
+
+class Snapshot(dict):
+    """One snapshot of a results file: a dict of its datasets and attributes
+    (``snap["position"]``, ``snap["time"]``), whose ``"box"`` entry, also ``snap.box``,
+    is its :class:`Box` (None for a snapshot written before snapshots held it)."""
+
+    @property
+    def box(self) -> Box | None:
+        return self.get("box")
+
 
 class ResultsError(RuntimeError):
     """A results file that cannot be written or read."""
+
+    def __init__(self, message: str = "", reason: str | None = None):
+        super().__init__(message)
+        # the cause alone, without the path (where the caller names the file in its own
+        # words, as a resume's "its results file is damaged (...)"); None where not given
+        self.reason = reason
 
 
 #: the first bytes of every HDF5 file this package writes (no user block)
@@ -244,7 +327,13 @@ class ResultsWriter:
                                f"{why_not_written(self.path, err)}") from None
         self.pending = []
 
-    def snapshot(self, particles: dict, contacts: dict, attrs: dict) -> None:
+    def snapshot(self, particles: dict, contacts: dict, attrs: dict,
+                 box: np.ndarray | None = None) -> None:
+        """One snapshot: the particle and contact arrays, the attributes ``attrs`` and,
+        where the state's boundary record ``box`` is given, the box's attributes
+        (:class:`Box`), so that readers need not rebuild the box from the config."""
+        if box is not None:
+            attrs = {**attrs, **Box.from_state(box).attrs()}
         self.write_pending(flush=False)
         g = self.h5["snapshots"].create_group(str(self.nsnap))
         for name in SNAPSHOT_PARTICLES:
@@ -336,7 +425,9 @@ def read_results(path: str | Path) -> Results:
     """Read a results file: its config, time series and snapshots as NumPy arrays.
 
     Each snapshot is a dict of its datasets plus its attributes (``time``,
-    ``porosity``, ``step``, ``phase``).
+    ``porosity``, ``step``, ``phase``, and those of its box), a :class:`Snapshot`
+    whose ``"box"`` (``snap.box``) is its :class:`Box`, None in a file written before
+    snapshots held the box.
     """
     path = Path(path)
     try:
@@ -355,9 +446,10 @@ def read_results(path: str | Path) -> Results:
             snaps = []
             for key in sorted(h5["snapshots"], key=int):
                 g = h5["snapshots"][key]
-                snap = {name: g[name][()] for name in g}
+                snap = Snapshot({name: g[name][()] for name in g})
                 snap.update({k: v.item() if hasattr(v, "item") else v
                              for k, v in g.attrs.items()})
+                snap["box"] = Box.from_attrs(g.attrs)
                 snaps.append(snap)
             names = [n.decode() if isinstance(n, bytes) else str(n)
                      for n in h5.attrs["phase_names"]]
@@ -379,6 +471,111 @@ def read_results(path: str | Path) -> Results:
         raise
     except (KeyError, ValueError, RuntimeError, OSError) as err:  # a file damaged inside
         raise ResultsError(f"results file {path} is damaged: {err}") from None
+
+
+def _text(value) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def read_attrs(path: str | Path, names: tuple[str, ...]) -> dict[str, str] | None:
+    """The attributes ``names`` of the root of an HDF5 file (a results file or a
+    checkpoint) that it has, as text; None when the file is missing or unreadable.
+
+    For callers that decide on a file's few attributes (a sweep's plan: status,
+    config, a checkpoint's progress) without reading its data.
+    """
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        with h5py.File(path, "r", locking=False) as h5:
+            return {n: _text(h5.attrs[n]) for n in names if n in h5.attrs}
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+@dataclass
+class ResultsInfo:
+    """What a results file says of its run, read without its time series or snapshots
+    (:func:`read_info`).  Lenient: a part the file lacks is None (or empty), not an
+    error, so that a caller can say what is missing."""
+
+    path: Path
+    #: ``running``, ``complete``, ``failed``, ``interrupted``; ``unknown`` where unset
+    status: str
+    #: the validated config (TOML) and the version that wrote the file; None where absent
+    config: str | None
+    version: str | None
+    #: the names of the time series; the fewest samples any of them holds (the samples
+    #: whole in the file); None for both counts where the file has no ``/timeseries``
+    columns: tuple[str, ...]
+    samples: int | None
+    #: each time series' last value, for those that hold one (int for the integer ones)
+    last: dict[str, float | int]
+    #: how many snapshots the file holds (None: no ``/snapshots``), and how many a
+    #: rebuild from a checkpoint could not recover (attribute ``lost_snapshots``)
+    snapshots: int | None
+    lost_snapshots: int
+    #: what ended each finished phase (as :attr:`Results.phase_ends`); None where the
+    #: file has no ``phase_ends`` attribute (a run that did not finish)
+    phase_ends: list[dict] | None
+    #: the run's wall time over all its calls [s]; None if not recorded
+    wall_seconds: float | None
+
+    @property
+    def steps(self) -> int | None:
+        """The run's last sampled step: 0 for an empty ``step`` series, None where the
+        file has none."""
+        if "step" in self.last:
+            return int(self.last["step"])
+        return 0 if "step" in self.columns else None
+
+
+def read_info(path: str | Path) -> ResultsInfo:
+    """A results file's status, config, sample and snapshot counts, last samples, phase
+    ends and wall time, without loading its time series or snapshots.
+
+    A :class:`ResultsError` where the file is missing or cannot be read (its ``reason``:
+    the cause in words); a file that lacks a part has it None (see :class:`ResultsInfo`).
+    """
+    path = Path(path)
+    try:
+        h5 = h5py.File(path, "r", locking=False)
+    except OSError as err:
+        kind, detail = inspect_file(path)  # in words, without h5py's internals
+        why = detail or (os.strerror(err.errno) if err.errno else type(err).__name__)
+        why = "it does not exist" if kind == "missing" else why
+        raise ResultsError(f"cannot read results file {path}: {why}", reason=why) from None
+    try:
+        with h5:
+            attrs = h5.attrs
+            ts = h5["timeseries"] if "timeseries" in h5 else None
+            columns = tuple(ts) if ts is not None else ()
+            last = {}
+            for name in columns:
+                ds = ts[name]
+                if ds.shape[0]:  # one value read, not the column
+                    value = ds[-1]
+                    last[name] = int(value) if np.issubdtype(ds.dtype, np.integer) \
+                        else float(value)
+            return ResultsInfo(
+                path=path,
+                status=_text(attrs.get("status", "unknown")),
+                config=_text(attrs["config"]) if "config" in attrs else None,
+                version=_text(attrs["ipsdem_version"]) if "ipsdem_version" in attrs else None,
+                columns=columns,
+                samples=(None if ts is None else
+                         min((ts[name].shape[0] for name in columns), default=0)),
+                last=last,
+                snapshots=len(h5["snapshots"]) if "snapshots" in h5 else None,
+                lost_snapshots=int(attrs.get("lost_snapshots", 0)),
+                phase_ends=(json.loads(attrs["phase_ends"]) if "phase_ends" in attrs
+                            else None),
+                wall_seconds=(float(attrs["wall_seconds"]) if "wall_seconds" in attrs
+                              else None),
+            )
+    except (KeyError, ValueError, RuntimeError, OSError) as err:  # a file damaged inside
+        raise ResultsError(f"results file {path} is damaged: {err}", reason=str(err)) from None
 
 
 def _extend(ds, values) -> None:

@@ -23,7 +23,10 @@ through the run).  No field data is written (pyevtk puts it inside the
 Contacts across the periodic boundary: a line is drawn from ``x_i`` to the
 image of ``j`` that touches ``i`` (minimum image), not to the stored
 (wrapped) position of ``j`` on the other side of the box, so such a line
-sticks out of the box by up to one radius instead of crossing it.
+sticks out of the box by up to one radius instead of crossing it.  The
+periodic box is the snapshot's own (:class:`ipsdem.io.results.Box`); only a file
+written before snapshots held their box has it rebuilt from the run's config
+(:func:`lateral_period`).
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ from pyevtk.hl import pointsToVTK, unstructuredGridToVTK
 from pyevtk.vtk import VtkFile, VtkGroup, VtkLine, VtkUnstructuredGrid
 
 from ipsdem.config import ConfigError, PeriodicDomain, loads_config, periodic_size
-from ipsdem.io.results import read_results
+from ipsdem.io.results import Box, read_results
 from ipsdem.particle_stats import average_particle_stress, dissolved_volume
 
 PARTICLE_ARRAYS = ("radius", "velocity", "average_stress", "contact_count", "dissolved_volume")
@@ -58,6 +61,20 @@ def lateral_period(config_text: str) -> tuple[float, float] | None:
         return periodic_size(cfg)
     except (ConfigError, ValueError):
         return None
+
+
+def snapshot_period(snapshot: dict, config_text: str = "") -> tuple[float, float] | None:
+    """The periodic box lengths ``(Lx, Ly)`` at a snapshot, or None (a cylinder).
+
+    From the snapshot's box (``snapshot["box"]``, a :class:`ipsdem.io.results.Box`);
+    for a snapshot without one (a file written before snapshots held their box, or a
+    hand-made dict), from the run's config by :func:`lateral_period`.
+    """
+    box = snapshot.get("box")
+    if isinstance(box, Box):
+        return box.period
+    # an older file: the config's box, which a run from another's checkpoint lacks
+    return lateral_period(config_text)
 
 
 def contact_end_points(snapshot: dict, period: tuple[float, float] | None = None) -> np.ndarray:
@@ -226,7 +243,6 @@ def export_vtk(results_path: str | Path, out_dir: str | Path,
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     chosen = _chosen(len(res.snapshots), snapshots)
-    period = lateral_period(res.config)
     width = max(4, len(str(max(len(res.snapshots) - 1, 0))))
     written: list[Path] = []
     groups = {name: VtkGroup(str(out_dir / name)) for name in ("particles", "contacts")}
@@ -235,7 +251,10 @@ def export_vtk(results_path: str | Path, out_dir: str | Path,
             snap = res.snapshots[k]
             time = float(snap.get("time", 0.0))
             p = write_particles(out_dir / f"particles_{k:0{width}d}", snap)
-            c = write_contacts(out_dir / f"contacts_{k:0{width}d}", snap, period)
+            # each snapshot's own box (old files: the config's), per snapshot since a
+            # resumed older run's file can hold snapshots with and without one
+            c = write_contacts(out_dir / f"contacts_{k:0{width}d}", snap,
+                               snapshot_period(snap, res.config))
             groups["particles"].addFile(filepath=str(p), sim_time=time)
             groups["contacts"].addFile(filepath=str(c), sim_time=time)
             written += [p, c]

@@ -25,12 +25,12 @@ from matplotlib.collections import PatchCollection
 from matplotlib.patches import Circle
 
 from ipsdem.analysis.rates import rate_curve, select_samples
-from ipsdem.io.results import Results, ResultsError, read_results
+from ipsdem.io.results import Box, Results, ResultsError, read_results
 from ipsdem.particle_stats import average_particle_stress
 from ipsdem.plotting.figures import new_figure, save_figure
 
 __all__ = ["plot_command", "plot_porosity", "plot_rate", "plot_run", "plot_slice",
-           "slice_circles"]
+           "slice_circles", "snapshot_period"]
 
 
 def _has_ps(res: Results) -> bool:
@@ -45,7 +45,11 @@ def _config(res: Results) -> dict:
 
 
 def periodic_size(res: Results) -> tuple[float, float] | None:
-    """The periodic box ``(Lx, Ly)`` [m] from the run's config; None if not periodic or unknown."""
+    """The periodic box ``(Lx, Ly)`` [m] from the run's config; None if not periodic or unknown.
+
+    Only for snapshots without their own box (files written before snapshots held it):
+    :func:`snapshot_period` prefers the snapshot's.
+    """
     cfg = _config(res)
     dom, sample = cfg.get("domain", {}), cfg.get("sample", {})
     if dom.get("lateral") != "periodic":
@@ -56,6 +60,16 @@ def periodic_size(res: Results) -> tuple[float, float] | None:
         pitch = 2 * float(sample["radius"]) + float(sample.get("gap", 0.0))
         return sample["nx"] * pitch, sample["ny"] * pitch
     return None
+
+
+def snapshot_period(res: Results, snap: dict) -> tuple[float, float] | None:
+    """The periodic box ``(Lx, Ly)`` [m] at snapshot ``snap`` of ``res``: the snapshot's
+    own box (``snap["box"]``), else (an older file) :func:`periodic_size` of the config;
+    None for a cylinder or where unknown."""
+    box = snap.get("box")
+    if isinstance(box, Box):
+        return box.period
+    return periodic_size(res)  # an older file: the box a run from a checkpoint lacks
 
 
 # ------------------------------------------------------------------ time series
@@ -159,7 +173,7 @@ def plot_slice(res: Results, k: int, out_dir, name: str | None = None) -> list[P
     snap = snaps[kk]
     x = np.asarray(snap["position"], dtype=float).reshape(-1, 3)
     r = np.asarray(snap["radius"], dtype=float)
-    box = periodic_size(res)
+    box = snapshot_period(res, snap)
     ly = box[1] if box else None
     y_mid = ly / 2 if ly else 0.5 * (float(np.min(x[:, 1] - r)) + float(np.max(x[:, 1] + r)))
     stress, count = average_particle_stress(len(r), snap["i"], snap["j"], snap["normal_force"],
