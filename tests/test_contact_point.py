@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 
 from ipsdem import params as P
 from ipsdem.forces import pair_force, wall_force
+from ipsdem.model import ContactPoint
 from ipsdem.state import State
 
 from test_engine_physics import K, RHO, make_box, make_par, random_gas
@@ -109,8 +110,7 @@ def test_contact_point_sets_the_lever_arms():
 
 def _gas_state(point: int, mu: float):
     x, r, v, w = random_gas(3, n=60, spin=5.0)
-    par = make_par(mu=mu, dt_factor=50.0, r_ref=0.8)
-    par[P.CONTACT_POINT] = point
+    par = make_par(mu=mu, dt_factor=50.0, r_ref=0.8, contact_point=point)
     box = make_box(lx=12.0, ly=12.0, zbot=0.0, ztop=12.0)
     return State.create(x, r, RHO, par, box, v=v, w=w)
 
@@ -118,7 +118,7 @@ def _gas_state(point: int, mu: float):
 @pytest.mark.usefixtures("one_thread")
 def test_frictionless_runs_are_the_same_at_either_contact_point():
     """Without friction the contact point acts nowhere: bitwise the same run."""
-    a, b = _gas_state(P.CONTACT_PLANE, 0.0), _gas_state(P.CONTACT_RADIUS, 0.0)
+    a, b = _gas_state(ContactPoint.PLANE, 0.0), _gas_state(ContactPoint.RADIUS, 0.0)
     a.advance(2000)
     b.advance(2000)
     assert np.array_equal(a.x, b.x) and np.array_equal(a.v, b.v)
@@ -130,7 +130,7 @@ def test_radius_contact_point_changes_a_frictional_run_and_conserves_momentum():
     """With friction the two differ (the lever arms differ by about half the overlap);
     the pair forces stay equal and opposite, so linear momentum is conserved with both."""
     runs = {}
-    for point in (P.CONTACT_PLANE, P.CONTACT_RADIUS):
+    for point in (ContactPoint.PLANE, ContactPoint.RADIUS):
         s = _gas_state(point, 0.5)
         s.box[P.ZBOT], s.box[P.ZTOP] = -1e4, 1e4  # free space: no wall forces
         p0 = (s.m[:, None] * s.v).sum(0)
@@ -138,7 +138,7 @@ def test_radius_contact_point_changes_a_frictional_run_and_conserves_momentum():
         s.advance(2000)
         assert np.all(np.abs((s.m[:, None] * s.v).sum(0) - p0) <= 1e-12 * scale)
         runs[point] = s.by_id(s.w)
-    assert not np.array_equal(runs[P.CONTACT_PLANE], runs[P.CONTACT_RADIUS])
+    assert not np.array_equal(runs[ContactPoint.PLANE], runs[ContactPoint.RADIUS])
 
 
 def test_contact_point_is_a_config_choice():

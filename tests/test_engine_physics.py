@@ -21,6 +21,22 @@ import pytest
 
 from ipsdem import engine
 from ipsdem import params as P
+from ipsdem.model import (
+    Boundary,
+    ContactLaw,
+    ContactPoint,
+    Guards,
+    Integration,
+    Lateral,
+    Law,
+    Model,
+    PressureSolution,
+    TangentialRotation,
+    Update,
+    WallLaw,
+    pack,
+    pack_box,
+)
 from ipsdem.state import State, sphere_inertia, sphere_mass
 
 K = 2.65e9  # stiffness used for every contact [N/m]
@@ -28,37 +44,36 @@ RHO = 2100.0  # density [kg/m^3]
 
 
 # --------------------------------------------------------------------------- helpers
-def make_par(*, mu=0.0, muw=0.0, gravity=0.0, damping=0.0, dt=None, dt_factor=50.0,
-             r_ref=1.0, skin=0.2):
-    """Packed parameters; ``dt = sqrt(m_ref/k) / dt_factor`` unless ``dt`` given."""
-    par = P.empty_par()
-    par[P.KN] = K
-    par[P.KS] = K
-    par[P.MU] = mu
-    par[P.KWN] = K
-    par[P.KWS] = K
-    par[P.MUW] = muw
-    par[P.GRAVITY] = gravity
-    par[P.DAMPING] = damping
+def make_model(*, mu=0.0, muw=0.0, gravity=0.0, damping=0.0, dt=None, dt_factor=50.0,
+               r_ref=1.0, skin=0.2, margin=0.0, contact_point=ContactPoint.PLANE):
+    """Linear springs of stiffness ``K`` everywhere, friction ``mu`` (walls ``muw``), the
+    spring projected into the tangent plane, no pressure solution; one neighbour list
+    (``margin`` 0) unless ``margin`` given; ``dt = sqrt(m_ref/k) / dt_factor`` unless ``dt``
+    given."""
     m_ref = sphere_mass(np.array(r_ref), RHO)
-    par[P.DT] = math.sqrt(m_ref / K) / dt_factor if dt is None else dt
-    par[P.SKIN] = skin
-    par[P.MAX_SPEED] = 1e3
-    par[P.MAX_OVERLAP] = 0.5
-    return par
+    return Model(
+        contact=ContactLaw(kn=K, ks=K, friction=mu, rotation=TangentialRotation.PROJECT,
+                           contact_point=contact_point),
+        walls=WallLaw(stiffness=K, shear_stiffness=K, friction=muw),
+        integration=Integration(dt=math.sqrt(m_ref / K) / dt_factor if dt is None else dt,
+                                skin=skin, margin=margin, gravity=gravity, damping=damping),
+        guards=Guards(max_speed=1e3, max_overlap=0.5),
+        pressure_solution=PressureSolution(law=Law.OFF, z=None, c=0.0, walls=False,
+                                           update=Update.EXPLICIT),
+    )
 
 
-def make_box(*, lx=20.0, ly=20.0, zbot=-1e3, ztop=1e3, lateral=P.LATERAL_PERIODIC, rcyl=0.0):
-    box = P.empty_box()
-    box[P.LATERAL] = lateral
-    box[P.LX] = lx
-    box[P.LY] = ly
-    box[P.RCYL] = rcyl
-    box[P.ZBOT] = zbot
-    box[P.ZTOP] = ztop
-    box[P.TOP_MODE] = P.TOP_FIXED
-    box[P.AREA] = lx * ly if lateral == P.LATERAL_PERIODIC else math.pi * rcyl**2
-    return box
+def make_par(**kw):
+    """Packed parameters of :func:`make_model`."""
+    return pack(make_model(**kw))
+
+
+def make_box(*, lx=20.0, ly=20.0, zbot=-1e3, ztop=1e3, lateral=Lateral.PERIODIC, rcyl=None):
+    """Periodic in x and y (or a cylinder of radius ``rcyl``), planes at ``zbot`` and
+    ``ztop``, the top one fixed."""
+    boundary = (Boundary.periodic(lx, ly, zbot) if lateral is Lateral.PERIODIC
+                else Boundary.cylinder(rcyl, zbot))
+    return pack_box(boundary, ztop)
 
 
 def random_gas(seed, n=80, lx=12.0, ly=12.0, h=12.0, rmin=0.8, rmax=1.2, speed=20.0,
@@ -387,7 +402,7 @@ def _busy_state(cylinder):
     """80 spheres with friction, gravity, damping, walls, rotation; rebuilds happen."""
     if cylinder:
         x, r, v, w = random_gas(3, lx=14.0, h=12.0, spin=10.0, cylinder=True)
-        box = make_box(lateral=P.LATERAL_CYLINDER, rcyl=7.0, zbot=0.0, ztop=12.0)
+        box = make_box(lateral=Lateral.CYLINDER, rcyl=7.0, zbot=0.0, ztop=12.0)
     else:
         x, r, v, w = random_gas(2, spin=10.0)
         box = make_box(lx=12.0, ly=12.0, zbot=0.0, ztop=12.0)

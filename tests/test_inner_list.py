@@ -90,8 +90,7 @@ def _gas(margin, seed=5):
     x, r, v, w = random_gas(seed, spin=5.0)
     box = make_box(lx=12.0, ly=12.0, zbot=0.0, ztop=12.0)
     par = make_par(mu=0.5, muw=0.3, gravity=9.81, damping=0.0, dt_factor=50.0, r_ref=0.8,
-                   skin=0.4)
-    par[P.MARGIN] = margin
+                   skin=0.4, margin=margin)
     return State.create(x, r, RHO, par, box, v=v, w=w)
 
 
@@ -122,8 +121,7 @@ def test_no_touching_pair_is_left_out_of_a_re_sorted_system():
     """The same with enough spheres to be re-sorted at each new outer list."""
     x, r, v, w = random_gas(11, n=1200, lx=30.0, ly=30.0, h=20.0, speed=40.0, spin=5.0)
     par = make_par(mu=0.5, muw=0.3, gravity=9.81, damping=0.0, dt_factor=50.0, r_ref=0.8,
-                   skin=0.4)
-    par[P.MARGIN] = 0.04
+                   skin=0.4, margin=0.04)
     st = State.create(x, r, RHO, par, make_box(lx=30.0, ly=30.0, zbot=0.0, ztop=20.0),
                       v=v, w=w)
     assert st.n >= SORT_MIN_PARTICLES

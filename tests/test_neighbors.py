@@ -10,10 +10,17 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from ipsdem import params as P
+from ipsdem.model import Boundary, pack_box
 from ipsdem.neighbors import brute_force_pairs, build_pairs, canonical_keys, carry_history
 
 SETTINGS = settings(max_examples=50, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
+
+
+def lateral_box(boundary: Boundary) -> np.ndarray:
+    """The box of ``boundary`` for the pair search, which does not read the planes: they lie
+    far below and above every sphere here."""
+    return pack_box(boundary, 1e6)
 
 
 def pair_set(pi, pj):
@@ -84,11 +91,7 @@ def periodic_configs(draw):
         if n > 1:
             i, j = rng.choice(n, 2, replace=False)
             x[j] = x[i]
-    box = P.empty_box()
-    box[P.LATERAL] = P.LATERAL_PERIODIC
-    box[P.LX] = lx
-    box[P.LY] = ly
-    box[P.RCYL] = 0.0
+    box = lateral_box(Boundary.periodic(lx, ly, -1e6))
     return x, r, box, skin
 
 
@@ -108,10 +111,8 @@ def cylinder_configs(draw):
     rad = rcyl * np.sqrt(rng.uniform(0, 1, n))
     ang = rng.uniform(0, 2 * math.pi, n)
     x = np.column_stack([rad * np.cos(ang), rad * np.sin(ang), z0 + rng.uniform(0, height, n)])
-    box = P.empty_box()
-    box[P.LATERAL] = P.LATERAL_CYLINDER
-    box[P.RCYL] = rcyl
-    box[P.LX] = 1.0  # must be ignored: no periodicity with the cylinder
+    box = lateral_box(Boundary.cylinder(rcyl, -1e6))
+    box[P.LX] = 1.0  # stray lengths, which must be ignored: no periodicity with the cylinder
     box[P.LY] = 1.0
     return x, r, box, skin
 
@@ -142,26 +143,20 @@ def test_cylinder_pairs_match_brute_force(cfg):
 
 def test_brute_force_reference_is_minimum_image():
     """The reference itself: a pair across the periodic face is found, one outside the cut is not."""
-    box = P.empty_box()
-    box[P.LATERAL] = P.LATERAL_PERIODIC
-    box[P.LX] = 20.0
-    box[P.LY] = 20.0
+    box = lateral_box(Boundary.periodic(20.0, 20.0, -1e6))
     r = np.ones(3)
     x = np.array([[0.2, 5.0, 0.0], [19.0, 5.0, 0.0], [10.0, 5.0, 0.0]])
     assert pair_set(*brute_force_pairs(x, r, box, 0.1)) == {(0, 1)}  # distance 1.2 < 2.1
     assert unordered(*build_pairs(x, r, box, 0.1)[:2]) == {(0, 1)}
-    box[P.LATERAL] = P.LATERAL_CYLINDER
-    box[P.RCYL] = 20.0
+    box = lateral_box(Boundary.cylinder(20.0, -1e6))
+    box[P.LX] = box[P.LY] = 20.0  # the periodic lengths left in: a cylinder ignores them
     assert pair_set(*brute_force_pairs(x, r, box, 0.1)) == set()  # distance 18.8 without images
     assert unordered(*build_pairs(x, r, box, 0.1)[:2]) == set()
 
 
 def test_periodic_pairs_for_positions_outside_the_box():
     """The same periodic configuration written with other images must give the same pairs."""
-    box = P.empty_box()
-    box[P.LATERAL] = P.LATERAL_PERIODIC
-    box[P.LX] = 20.0
-    box[P.LY] = 20.0
+    box = lateral_box(Boundary.periodic(20.0, 20.0, -1e6))
     r = np.ones(2)
     x = np.array([[2.5, 5.0, 0.0], [4.3, 5.0, 0.0]])  # touching: distance 1.8 < 2
     assert unordered(*build_pairs(x, r, box, 0.2)[:2]) == {(0, 1)}
@@ -239,17 +234,33 @@ def test_state_rebuild_carries_history_by_key(sort, monkeypatch):
     if sort:  # re-sort the particles in cell order at every rebuild
         monkeypatch.setattr(ipsdem.state, "SORT_MIN_PARTICLES", 0)
 
-    par = P.empty_par()
-    par[P.KN] = par[P.KS] = par[P.KWN] = par[P.KWS] = 1e6
-    par[P.DT] = 1e-4
-    par[P.SKIN] = 0.5
-    par[P.MAX_SPEED] = 1e3
-    box = P.empty_box()
-    box[P.LATERAL] = P.LATERAL_PERIODIC
-    box[P.LX] = box[P.LY] = 30.0
-    box[P.ZBOT] = -1e3
-    box[P.ZTOP] = 1e3
-    box[P.AREA] = 900.0
+    from ipsdem.model import (
+        Boundary,
+        ContactLaw,
+        ContactPoint,
+        Guards,
+        Integration,
+        Law,
+        Model,
+        PressureSolution,
+        TangentialRotation,
+        Update,
+        WallLaw,
+        pack,
+        pack_box,
+    )
+
+    # frictionless linear springs, one list, no pressure solution; the state is built and
+    # its lists rebuilt, no step taken (so neither the guards nor the time step act)
+    par = pack(Model(
+        contact=ContactLaw(kn=1e6, ks=1e6, friction=0.0, rotation=TangentialRotation.PROJECT,
+                           contact_point=ContactPoint.PLANE),
+        walls=WallLaw(stiffness=1e6, shear_stiffness=1e6, friction=0.0),
+        integration=Integration(dt=1e-4, skin=0.5, margin=0.0, gravity=0.0, damping=0.0),
+        guards=Guards(max_speed=1e3, max_overlap=0.0),
+        pressure_solution=PressureSolution(law=Law.OFF, z=None, c=0.0, walls=False,
+                                           update=Update.EXPLICIT)))
+    box = pack_box(Boundary.periodic(30.0, 30.0, -1e3), 1e3)
     rng = np.random.default_rng(5)
     x = np.column_stack([rng.uniform(0, 30, 150), rng.uniform(0, 30, 150), rng.uniform(0, 6, 150)])
     stt = State.create(x, rng.uniform(1.0, 2.0, 150), 1000.0, par, box)

@@ -354,18 +354,19 @@ def effective_phase(cfg: "Config", index: int) -> dict:
     """Phase ``index`` as the run applies it: the keys of its kind (:data:`PHASE_KEYS`),
     each at the value in force, its default where not given (``gravity`` 9.81 for a
     settle phase, ``friction`` the material's, ...), as a TOML-ready dict."""
+    from ipsdem.model import contact_law, wall_law
+
     p = cfg.phase[index]
-    mat = cfg.material
-    # the same fallbacks as Simulation.apply_phase
+    # the phase's laws as the run resolves them (ipsdem.model: one place for the defaults)
+    contact, walls = contact_law(cfg.material, p), wall_law(cfg.walls, p)
     value = {
         "name": p.name or f"{index}:{p.kind}",
         "gravity": p.gravity_value,
         "damping": p.damping_value,
-        "friction": mat.friction if p.friction is None else p.friction,
-        "wall_friction": cfg.walls.friction if p.wall_friction is None else p.wall_friction,
-        "normal_stiffness": p.normal_stiffness or mat.normal_stiffness,
-        "shear_stiffness": (p.shear_stiffness or mat.shear_stiffness or p.normal_stiffness
-                            or mat.normal_stiffness),
+        "friction": contact.friction,
+        "wall_friction": walls.friction,
+        "normal_stiffness": contact.kn,
+        "shear_stiffness": contact.ks,
         "tolerance": p.tolerance_value,
     }
     dumped = p.model_dump(mode="json")

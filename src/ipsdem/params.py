@@ -9,10 +9,14 @@ The kernels take two small float64 arrays instead of dozens of scalars:
 
 The index names below are module-level integers, which numba folds into
 compile-time constants.  Values are validated and converted to SI once, in
-:mod:`ipsdem.config`; nothing here checks them again.
+:mod:`ipsdem.config`; nothing here checks them again.  The arrays are written
+from typed, named values by :mod:`ipsdem.model` (``pack``, ``pack_box``), which
+sets every slot: nothing should write them slot by slot.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 
@@ -86,8 +90,17 @@ NWALL = 3
 
 
 def empty_par() -> np.ndarray:
+    """Deprecated: zeros, which the kernels read as chosen values (law off, explicit update,
+    no inner list, ...).  Build a :class:`ipsdem.model.Model` and ``pack`` it.  Kept only
+    while ``benchmarks/common.py`` still calls it."""
+    warnings.warn("params.empty_par() hands zeros to the kernels; build an ipsdem.model.Model "
+                  "and pack() it", DeprecationWarning, stacklevel=2)
     return np.zeros(NPAR)
 
 
 def empty_box() -> np.ndarray:
+    """Deprecated: zeros; use :func:`ipsdem.model.pack_box` with a ``Boundary``.  Kept only
+    while ``benchmarks/common.py`` still calls it."""
+    warnings.warn("params.empty_box() hands zeros to the kernels; use ipsdem.model.pack_box",
+                  DeprecationWarning, stacklevel=2)
     return np.zeros(NBOX)

@@ -53,44 +53,33 @@ import numpy as np
 from ipsdem import params as P
 from ipsdem.config import Config, Phase
 from ipsdem.kinetics import length_exponent, rate_star, time_star
+from ipsdem.model import Law, Model
 from ipsdem.observables import height as sample_height
-
-LAW_CODES = {"off": P.PS_OFF, "diffusion": P.PS_DIFFUSION, "interface": P.PS_INTERFACE}
-UPDATE_CODES = {"explicit": P.PS_UPDATE_EXPLICIT, "implicit": P.PS_UPDATE_IMPLICIT}
 
 
 class Scaling:
-    """Owns ``par[PS_*]`` of a state and the clocks of pressure solution."""
+    """Owns ``par[PS_Z]`` of a state (Z changes as the run goes; the other slots are the
+    phase's model, :func:`ipsdem.model.pack`) and the clocks of pressure solution."""
 
     _SAVED = ("z", "active", "sigma_ref", "time_star", "time_real", "phase_time_star",
               "rate_per_z", "last_height")
 
-    def __init__(self, cfg: Config, derived, state, restore: dict | None = None):
+    def __init__(self, cfg: Config, derived, state, model: Model, restore: dict | None = None):
         ps = cfg.pressure_solution
         self.cfg = ps
         self.state = state
-        self.law = ps.law
-        self.code = LAW_CODES[ps.law]
-        self.c = ps.c if ps.law != "off" else 0.0
-        self.exponent = length_exponent(ps.law)
+        #: the model in force: its pressure-solution law, prefactor and time step, and the
+        #: stiffness of the phase (which may set its own) for the growth bound
+        self.phase_model = model
+        self.exponent = length_exponent(model.pressure_solution.law.value)
         self.r_min = derived.r_min
         self.d_mean = 2.0 * derived.r_mean
-        self.dt = derived.dt
         self.density = cfg.material.density
         self.real = ps.real
         self.z_real = ps.real.real_z() if ps.real is not None else None
-        if ps.z is not None:
-            self.z = ps.z
-        elif ps.real is not None:
-            # model Z with the same Z / r_min^n as the real material: model time = real time
-            self.z = self.z_real * (self.r_min / ps.real.radius) ** self.exponent
-        else:
-            self.z = None  # adaptive, chosen when pressure solution starts
-        if restore is None:
-            state.par[P.PS_C] = self.c
-            state.par[P.PS_WALLS] = 1.0 if ps.walls else 0.0
-            state.par[P.PS_UPDATE] = UPDATE_CODES[ps.update]
-            state.par[P.PS_LAW] = P.PS_OFF
+        # the configured Z or the real material's (ipsdem.model.Model.from_config); None:
+        # adaptive, chosen when pressure solution starts
+        self.z = model.pressure_solution.z
         self.active = False
         self.sigma_ref = float("nan")
         self.time_star = 0.0
@@ -106,6 +95,19 @@ class Scaling:
         return {name: getattr(self, name) for name in self._SAVED}
 
     @property
+    def law(self) -> Law:
+        return self.phase_model.pressure_solution.law
+
+    @property
+    def c(self) -> float:
+        """The prefactor ``C`` of the law (docs/model.md 3.2)."""
+        return self.phase_model.pressure_solution.c
+
+    @property
+    def dt(self) -> float:
+        return self.phase_model.integration.dt
+
+    @property
     def names(self) -> tuple[str, ...]:
         base = ("time_star", "axial_strain_rate_star", "z_model")
         return base + (("time_real", "axial_strain_rate_real") if self.real else ())
@@ -114,7 +116,10 @@ class Scaling:
     def adaptive(self) -> bool:
         return self.cfg.scaling == "adaptive"
 
-    def start_phase(self, phase: Phase, wall_stress: float) -> None:
+    def start_phase(self, phase: Phase, wall_stress: float, model: Model) -> None:
+        """Start the clocks of ``phase`` (whose model ``model`` is packed in ``state.par``
+        already) and, where it has pressure solution on, give the kernels its Z."""
+        self.phase_model = model
         self.active = phase.pressure_solution
         self.phase_time_star = 0.0
         self.rate_per_z = float("nan")
@@ -122,9 +127,7 @@ class Scaling:
         self.sigma_ref = phase.stress if phase.stress is not None else wall_stress
         st = self.state
         if not self.active:
-            st.par[P.PS_LAW] = P.PS_OFF
             return
-        st.par[P.PS_LAW] = self.code
         if self.z is None:
             self.z = self.adaptive_target()
         elif self.adaptive:
@@ -205,8 +208,8 @@ class Scaling:
         area = st.parea[loaded]
         strong = fn >= fn.mean()
         fn, area = fn[strong], area[strong]
-        kn = float(st.par[P.KN])  # the stiffness in force: a phase may set its own
-        if self.law == "diffusion":
+        kn = self.phase_model.contact.kn  # the stiffness in force: a phase may set its own
+        if self.law is Law.DIFFUSION:
             a2 = area * area  # (called every chunk: each pass over the contacts counts)
             q = self.c * fn / a2
             z_growth = a.max_growth * float(np.min(a2)) / (self.c * kn * self.dt)

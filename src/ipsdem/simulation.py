@@ -46,10 +46,10 @@ from ipsdem.io.results import (
     phase_warnings,
 )
 from ipsdem.kernel_cache import CompileClock, cached
+from ipsdem.model import Boundary, Model, Servo, max_stiffness, pack, pack_box, write_servo
 from ipsdem.neighbors import MARGIN_OF_SKIN
 from ipsdem.sample import make_sample
 from ipsdem.scaling import Scaling
-from ipsdem.space import top_area
 from ipsdem.state import State, sphere_mass
 
 SERVO_KINDS = ("load", "hold", "cycle")
@@ -84,11 +84,7 @@ class Derived:
     @staticmethod
     def from_config(cfg: Config, r: np.ndarray, height: float) -> "Derived":
         mat, walls = cfg.material, cfg.walls
-        stiffnesses = [mat.normal_stiffness, mat.shear_stiffness or mat.normal_stiffness,
-                       walls.stiffness, walls.shear_stiffness or walls.stiffness]
-        for p in cfg.phase:
-            stiffnesses += [k for k in (p.normal_stiffness, p.shear_stiffness) if k is not None]
-        k_max = max(stiffnesses)
+        k_max = max_stiffness(cfg)
         m_min = float(sphere_mass(np.array([r.min()]), mat.density)[0])
         t_c = math.sqrt(m_min / k_max)  # paper section 3.2: t_c = sqrt(m_min / k)
         dt = cfg.run.dt if cfg.run.dt is not None else cfg.run.dt_factor * t_c
@@ -130,12 +126,13 @@ class Derived:
 
 
 def build_box(cfg: Config, x: np.ndarray, r: np.ndarray, top: float | None = None) -> np.ndarray:
-    """Boundary state for the sample: lateral boundary, bottom and top planes."""
-    box = P.empty_box()
+    """Boundary state for the sample: lateral boundary, bottom and top planes (the bottom at
+    ``domain.bottom``, else under the lowest sphere; the top at ``domain.top``, else
+    ``top``, else over the highest sphere)."""
     dom = cfg.domain
+    bottom = dom.bottom if dom.bottom is not None else float(np.min(x[:, 2] - r))
     if isinstance(dom, CylinderDomain):
-        box[P.LATERAL] = P.LATERAL_CYLINDER
-        box[P.RCYL] = dom.radius
+        boundary = Boundary.cylinder(dom.radius, bottom)
         rho = np.hypot(x[:, 0], x[:, 1]) + r
         if np.any(rho > dom.radius * (1 + 1e-12)):
             k = int(np.argmax(rho))
@@ -143,9 +140,7 @@ def build_box(cfg: Config, x: np.ndarray, r: np.ndarray, top: float | None = Non
                 f"invalid configuration:\n  domain.radius: sphere {k} reaches radius "
                 f"{rho[k]:.6g}, outside the cylinder of radius {dom.radius}")
     else:
-        box[P.LATERAL] = P.LATERAL_PERIODIC
-        box[P.LX], box[P.LY] = periodic_size(cfg)
-    bottom = dom.bottom if dom.bottom is not None else float(np.min(x[:, 2] - r))
+        boundary = Boundary.periodic(*periodic_size(cfg), bottom)
     if dom.top is not None:
         top = dom.top
     elif top is None:
@@ -153,9 +148,7 @@ def build_box(cfg: Config, x: np.ndarray, r: np.ndarray, top: float | None = Non
     if not top > bottom:
         raise ConfigError(f"invalid configuration:\n  domain.top: must lie above domain.bottom "
                           f"(got bottom {bottom}, top {top})")
-    box[P.ZBOT], box[P.ZTOP] = bottom, top
-    box[P.AREA] = top_area(box)
-    return box
+    return pack_box(boundary, top)
 
 
 @dataclass
@@ -395,30 +388,16 @@ class Simulation:
     def _build(self, start, x, r, box, d) -> None:
         cfg = self.cfg
         self.derived = d
-        par = P.empty_par()
-        mat, walls = cfg.material, cfg.walls
-        par[P.KN] = mat.normal_stiffness
-        par[P.KS] = mat.shear_stiffness or mat.normal_stiffness
-        par[P.MU] = mat.friction
-        par[P.ROTATION] = (P.ROTATE_RESCALE if mat.tangential_rotation == "rescale"
-                           else P.ROTATE_PROJECT)
-        par[P.CONTACT_POINT] = (P.CONTACT_RADIUS if mat.contact_point == "radius"
-                                else P.CONTACT_PLANE)
-        par[P.KWN] = walls.stiffness
-        par[P.KWS] = walls.shear_stiffness or walls.stiffness
-        par[P.MUW] = walls.friction
-        par[P.DT] = d.dt
-        par[P.SKIN] = d.skin
-        par[P.MARGIN] = d.margin
-        par[P.MAX_SPEED] = cfg.run.max_speed or 0.1 * d.r_min / d.dt
-        par[P.MAX_OVERLAP] = cfg.run.max_overlap
+        self.model = Model.from_config(cfg, d)
+        par = pack(self.model)
+        density = cfg.material.density
         if start is None:
-            self.state = State.create(x, r, mat.density, par, box)
+            self.state = State.create(x, r, density, par, box)
         else:
-            self.state = start.continued(par, mat.density)
+            self.state = start.continued(par, density)
         self.h0 = obs.height(self.state)
         self.progress = Progress()
-        self.scaling = Scaling(cfg, d, self.state)
+        self.scaling = Scaling(cfg, d, self.state, self.model)
 
     def _restore(self, ck: Checkpoint) -> None:
         st = ck.state
@@ -426,9 +405,14 @@ class Simulation:
         self.state = st
         pr = ck.progress
         self.derived = Derived(**pr["derived"])
+        self.model = Model.from_config(self.cfg, self.derived)
         self.h0 = pr["h0"]
         self.progress = Progress(**pr["progress"])
-        self.scaling = Scaling(self.cfg, self.derived, st, restore=pr["scaling"])
+        # state.par is the checkpoint's, as the run left it: a run resumed mid-phase goes on
+        # with it (bit for bit); the phase's model is what the scaling reads besides
+        self.scaling = Scaling(self.cfg, self.derived, st, self.model, restore=pr["scaling"])
+        if self.progress.started and self.progress.phase < len(self.cfg.phase):
+            self.scaling.phase_model = self.model.for_phase(self.cfg.phase[self.progress.phase])
         self.rng.bit_generator.state = pr["rng"]
 
     def wall_seconds(self) -> float:
@@ -454,16 +438,11 @@ class Simulation:
 
     # -- phases --------------------------------------------------------------
     def apply_phase(self, phase: Phase) -> None:
-        """Set the parameters and the top plane's mode for ``phase``."""
+        """Set the parameters (the phase's model, at the Z in force) and the top plane's
+        mode for ``phase``."""
         st, cfg, d = self.state, self.cfg, self.derived
-        mat = cfg.material
-        st.par[P.MU] = mat.friction if phase.friction is None else phase.friction
-        st.par[P.MUW] = cfg.walls.friction if phase.wall_friction is None else phase.wall_friction
-        st.par[P.KN] = phase.normal_stiffness or mat.normal_stiffness
-        st.par[P.KS] = (phase.shear_stiffness or mat.shear_stiffness or phase.normal_stiffness
-                        or mat.normal_stiffness)
-        st.par[P.GRAVITY] = phase.gravity_value
-        st.par[P.DAMPING] = phase.damping_value
+        model = self.model.for_phase(phase)
+        st.par[:] = pack(model.with_z(self.scaling.z))
         box = st.box
         if phase.kind in SERVO_KINDS:
             # the feed-forward carries on only from servo control into creep (a hold): the
@@ -471,12 +450,7 @@ class Simulation:
             if int(box[P.TOP_MODE]) != P.TOP_SERVO or phase.kind != "hold":
                 box[P.VFF] = 0.0
             box[P.TOP_MODE] = P.TOP_SERVO
-            target = phase.stress * (phase.high if phase.kind == "cycle" else 1.0)
-            box[P.SIGMA_TARGET] = target
-            box[P.GAIN] = d.gain
-            box[P.VMAX] = cfg.servo.max_speed or self.default_max_speed(phase.stress)
-            # the integral part tracks creep; loading stays purely proportional
-            box[P.INTEGRAL_STEPS] = d.integral_steps if phase.kind == "hold" else 0.0
+            write_servo(box, Servo.for_phase(cfg, d, phase))
             if phase.approach:
                 self.approach()
         elif phase.kind == "move":
@@ -486,7 +460,7 @@ class Simulation:
             box[P.TOP_MODE] = P.TOP_FIXED
             box[P.VTOP] = 0.0
         st.evaluate()
-        self.scaling.start_phase(phase, obs.wall_stress(st))
+        self.scaling.start_phase(phase, obs.wall_stress(st), model)
 
     def approach(self) -> None:
         """Lower a top plane that touches no sphere onto the highest sphere's top."""
@@ -494,12 +468,6 @@ class Simulation:
         top = float(np.max(st.x[:, 2] + st.r))
         if not np.any(st.wfn[:, P.WALL_TOP] > 0) and st.box[P.ZTOP] > top:
             st.box[P.ZTOP] = top
-
-    def default_max_speed(self, stress: float) -> float:
-        """Servo speed limit (derived): the wall speed ``v`` whose impact overlap
-        ``v t_c`` equals the static overlap ``sigma (2 r_mean)^2 / k_wall`` at the set point."""
-        d = self.derived
-        return stress * (2.0 * d.r_mean) ** 2 / (self.cfg.walls.stiffness * d.t_c)
 
     # -- sampling ------------------------------------------------------------
     def record(self, phase_index: int) -> dict:
