@@ -6,10 +6,15 @@ the only place that writes them from the model: a :class:`Model` (contact law, w
 integration, guards, pressure solution) is built once from the validated configuration
 (:meth:`Model.from_config`), a phase's model follows from it (:meth:`Model.for_phase`),
 and :func:`pack` turns one into ``par``; :class:`Boundary` and :func:`pack_box` do the same
-for the boundaries in ``box``, and :class:`Servo` for a phase's servo constants.  Every
-default a phase or the configuration leaves open is resolved here, once
-(:func:`contact_law`, :func:`wall_law`, :meth:`Model.from_config`); the enums are turned
-into the kernels' codes in the packing functions only.
+for the boundaries in ``box``, and :class:`Servo` for a phase's servo constants.  The
+fallbacks among the configuration's keys are resolved here, once: a phase's stiffnesses and
+frictions against the material's and the walls' (:func:`contact_law`, :func:`wall_law`,
+which the time step's ``k_max`` and ``ipsdem check`` use too), the speed guard, the
+prefactor and the model Z (:meth:`Model.from_config`), the servo's speed limit
+(:meth:`Servo.for_phase`).  The numbers that need the sample (time step, skin, margin, servo
+gain) come from :class:`ipsdem.simulation.Derived`, a phase's gravity and damping from
+``Phase.gravity_value`` and ``Phase.damping_value``.  The enums are turned into the
+kernels' codes in the packing functions only.
 
 What stays outside: the values the kernels or the run change as it goes, ``par[PS_Z]``
 under adaptive scaling (:class:`ipsdem.scaling.Scaling`) and in ``box`` the top plane's

@@ -68,8 +68,9 @@ class Scaling:
         ps = cfg.pressure_solution
         self.cfg = ps
         self.state = state
-        #: the model in force: its pressure-solution law, prefactor and time step, and the
-        #: stiffness of the phase (which may set its own) for the growth bound
+        #: the model in force (the phase's once one has started): its pressure-solution law,
+        #: prefactor and time step, and the stiffness of the phase (which may set its own)
+        #: for the growth bound
         self.phase_model = model
         self.exponent = length_exponent(model.pressure_solution.law.value)
         self.r_min = derived.r_min

@@ -408,11 +408,12 @@ class Simulation:
         self.model = Model.from_config(self.cfg, self.derived)
         self.h0 = pr["h0"]
         self.progress = Progress(**pr["progress"])
-        # state.par is the checkpoint's, as the run left it: a run resumed mid-phase goes on
-        # with it (bit for bit); the phase's model is what the scaling reads besides
-        self.scaling = Scaling(self.cfg, self.derived, st, self.model, restore=pr["scaling"])
-        if self.progress.started and self.progress.phase < len(self.cfg.phase):
-            self.scaling.phase_model = self.model.for_phase(self.cfg.phase[self.progress.phase])
+        # state.par stays the checkpoint's, so that a run resumed mid-phase goes on bit for
+        # bit; the scaling reads the phase's stiffness from its model, as it did before
+        pg, phases = self.progress, self.cfg.phase
+        current = (self.model.for_phase(phases[pg.phase])
+                   if pg.started and pg.phase < len(phases) else self.model)
+        self.scaling = Scaling(self.cfg, self.derived, st, current, restore=pr["scaling"])
         self.rng.bit_generator.state = pr["rng"]
 
     def wall_seconds(self) -> float:
@@ -442,6 +443,8 @@ class Simulation:
         mode for ``phase``."""
         st, cfg, d = self.state, self.cfg, self.derived
         model = self.model.for_phase(phase)
+        # at the Z in force: a phase with pressure solution gets its own from the scaling
+        # below, which needs the forces under this phase's stiffness first
         st.par[:] = pack(model.with_z(self.scaling.z))
         box = st.box
         if phase.kind in SERVO_KINDS:
