@@ -353,13 +353,19 @@ def make_state(p: Packing, pressure_solution: bool = True, inner_list: bool = Tr
     """A state of ``p`` at rest, built by ipsdem's own config and simulation code
     (:func:`make_simulation`); ``config`` as :func:`ipsdem_config`.  Without
     ``inner_list`` the step is given every pair within the skin (one list): a config
-    cannot ask for that (``run.list_margin`` lies in (0, skin)), so the margin is set to
-    0 in the state's parameters, its lists built again and its forces evaluated."""
-    from ipsdem import params as P
+    cannot ask for that (``run.list_margin`` lies in (0, skin)), so the phase's model is
+    packed again with a margin of 0, the lists built again and the forces evaluated."""
+    import dataclasses
 
-    st = make_simulation(p, pressure_solution=pressure_solution, **config).state
+    from ipsdem.model import pack
+
+    sim = make_simulation(p, pressure_solution=pressure_solution, **config)
+    st = sim.state
     if not inner_list:
-        st.par[P.MARGIN] = 0.0
+        model = sim.model.for_phase(sim.cfg.phase[0]).with_z(sim.scaling.z)
+        one_list = dataclasses.replace(model, integration=dataclasses.replace(
+            model.integration, margin=0.0))
+        st.par[:] = pack(one_list)
         st.rebuild()
         st.evaluate()
     return st

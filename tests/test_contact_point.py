@@ -79,10 +79,11 @@ def test_radius_contact_point_is_lammps_gran_hooke_history(direction, overlap, r
         # the engine's torque parts: torque_i = -l_i (n x Ft), torque_j = -l_j (n x Ft)
         np.testing.assert_allclose(-li * cross, ti, rtol=0, atol=tol * scale * ri)
         np.testing.assert_allclose(-lj * cross, tj, rtol=0, atol=tol * scale * rj)
-        # relative to the largest spring one step can make (below it, rounding)
+        # relative to the largest spring one step can make (below it, rounding); a sliding
+        # spring is -Ft / ks with Ft capped at mu Fn, so it carries the normal force's error
         reach = dt * (np.linalg.norm(u) + (ri + rj) * (np.linalg.norm(wi) + np.linalg.norm(wj)))
         np.testing.assert_allclose(out[11:14], s_ref, rtol=0,
-                                   atol=1e-12 * max(np.abs(s_ref).max(), reach, 1e-12))
+                                   atol=tol * max(np.abs(s_ref).max(), reach, 1e-12))
         s = np.array(out[11:14])
         d = d + 0.1 * dt * u  # the spheres move on a little
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -248,10 +247,3 @@ def test_servo_defaults():
     fast = cfg.model_copy(update={"servo": cfg.servo.model_copy(update={"max_speed": 3.0})})
     assert Servo.for_phase(fast, d, hold).max_speed == 3.0
 
-
-def test_empty_par_is_deprecated():
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        P.empty_par()
-        P.empty_box()
-    assert [w.category for w in caught] == [DeprecationWarning] * 2

@@ -552,6 +552,52 @@ def test_sample_rate_bound_follows_the_strain_rate_per_z():
     np.testing.assert_allclose(sc.rate_per_z, 2.0 + n / 500 * (sample - 2.0), rtol=1e-9)
 
 
+def test_adaptive_z_with_no_loaded_contact_runs_at_z_zero_without_an_error(tmp_path):
+    """Pressure solution on in a lattice whose spheres do not touch: no contact carries
+    load, so adaptive Z is 0 (nothing to bound it by); the run goes on, t* stands still
+    and the rate* column is NaN rather than a division by zero."""
+    sim = Simulation(loads_config("""
+[sample]
+source = "lattice"
+nx = 2
+ny = 2
+nz = 2
+radius = 1.0
+gap = 0.5
+[domain]
+lateral = "periodic"
+[[phase]]
+kind = "fixed"
+stress = 1e6
+pressure_solution = true
+until = { steps = 300 }
+[pressure_solution]
+scaling = "adaptive"
+adaptive = { sample_rate = true }
+"""))
+    sim.run(tmp_path / "apart.h5", progress=False)
+    assert sim.scaling.z == 0.0 and sim.scaling.time_star == 0.0
+    res = read_results(tmp_path / "apart.h5")
+    assert np.all(np.isnan(res["axial_strain_rate_star"][1:]))
+
+
+def test_adaptive_z_without_a_start_value_is_chosen_from_the_loaded_state():
+    """``scaling = "adaptive"`` with no ``z``: the first pressure-solution phase takes the
+    bound of its loaded state (``adaptive_target``) and the kernels run at it."""
+    sim = Simulation(loads_config(lattice_config(nx=2, ny=2, nz=2, extra_phases="""
+[[phase]]
+kind = "hold"
+stress = 1e6
+pressure_solution = true
+until = { steps = 200 }
+[pressure_solution]
+scaling = "adaptive"
+""")))
+    sim.run(progress=False)
+    assert sim.scaling.z > 0.0 and sim.scaling.time_star > 0.0
+    assert sim.state.par[P.PS_Z] == sim.scaling.z and sim.state.par[P.PS_LAW] == P.PS_DIFFUSION
+
+
 def test_sample_rate_bound_on_a_lattice_changes_little():
     """On the simple cubic lattice compaction is affine: the sample's inertial number
     ``rate d sqrt(rho/sigma)`` equals the contacts' ``V_ps sqrt(rho/sigma)``, so the

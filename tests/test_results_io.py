@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from ipsdem import params as P
+from ipsdem.model import Boundary, pack_box
 from ipsdem.io.results import (BOX_ATTRS, Box, ResultsError, ResultsWriter, read_attrs,
                                read_info, read_results)
 
@@ -20,11 +21,9 @@ def _snapshot(n=3):
 
 
 def test_box_attributes_for_a_periodic_box_and_a_cylinder(tmp_path):
-    periodic, cylinder = P.empty_box(), P.empty_box()
-    periodic[[P.LATERAL, P.LX, P.LY, P.ZBOT, P.ZTOP]] = [P.LATERAL_PERIODIC, 6.5, 7.25,
-                                                          -0.125, 9.0]
+    periodic = pack_box(Boundary.periodic(6.5, 7.25, -0.125), 9.0)
     periodic[P.RCYL] = 3.0  # not a periodic box's: not written
-    cylinder[[P.LATERAL, P.RCYL, P.ZBOT, P.ZTOP]] = [P.LATERAL_CYLINDER, 4.5, 0.0, 8.0]
+    cylinder = pack_box(Boundary.cylinder(4.5, 0.0), 8.0)
     path = tmp_path / "r.h5"
     with ResultsWriter(path, "", ["load"]) as w:
         for box in (periodic, cylinder, None):

@@ -14,12 +14,6 @@ from typed, named values by :mod:`ipsdem.model` (``pack``, ``pack_box``), which
 sets every slot: nothing should write them slot by slot.
 """
 
-from __future__ import annotations
-
-import warnings
-
-import numpy as np
-
 # --- par: material and integration constants --------------------------------
 KN = 0  # particle normal stiffness [N/m]
 KS = 1  # particle tangential stiffness [N/m]
@@ -88,19 +82,3 @@ WALL_TOP = 1
 WALL_CYLINDER = 2
 NWALL = 3
 
-
-def empty_par() -> np.ndarray:
-    """Deprecated: zeros, which the kernels read as chosen values (law off, explicit update,
-    no inner list, ...).  Build a :class:`ipsdem.model.Model` and ``pack`` it.  Kept only
-    while ``benchmarks/common.py`` still calls it."""
-    warnings.warn("params.empty_par() hands zeros to the kernels; build an ipsdem.model.Model "
-                  "and pack() it", DeprecationWarning, stacklevel=2)
-    return np.zeros(NPAR)
-
-
-def empty_box() -> np.ndarray:
-    """Deprecated: zeros; use :func:`ipsdem.model.pack_box` with a ``Boundary``.  Kept only
-    while ``benchmarks/common.py`` still calls it."""
-    warnings.warn("params.empty_box() hands zeros to the kernels; use ipsdem.model.pack_box",
-                  DeprecationWarning, stacklevel=2)
-    return np.zeros(NBOX)

@@ -154,7 +154,8 @@ class Scaling:
     def _measure_rate(self, nsteps: int, step_time: float) -> None:
         """Update the running mean of the axial strain rate per unit Z over the chunk."""
         h = sample_height(self.state)
-        if step_time > 0.0 and math.isfinite(self.last_height) and h > 0.0:
+        # Z is 0 while no contact carries load (adaptive_target): no rate per unit Z then
+        if step_time > 0.0 and math.isfinite(self.last_height) and h > 0.0 and self.z > 0.0:
             sample = (self.last_height - h) / (h * step_time) / self.z
             if not math.isfinite(self.rate_per_z):
                 self.rate_per_z = sample
@@ -184,7 +185,7 @@ class Scaling:
         return (self.z / self.r_min**n) / (self.z_real / self.real.radius**n)
 
     def columns(self, rate: float) -> dict:
-        on = self.active and self.z is not None and self.sigma_ref > 0
+        on = self.active and self.z is not None and self.z > 0.0 and self.sigma_ref > 0
         out = {
             "time_star": self.time_star,
             "axial_strain_rate_star": (rate_star(rate, self.z, self.sigma_ref, self.r_min,

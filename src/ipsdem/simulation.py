@@ -13,7 +13,7 @@ import math
 import signal
 import threading
 import time as wallclock
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numba
@@ -444,8 +444,13 @@ class Simulation:
         st, cfg, d = self.state, self.cfg, self.derived
         model = self.model.for_phase(phase)
         # at the Z in force: a phase with pressure solution gets its own from the scaling
-        # below, which needs the forces under this phase's stiffness first
-        st.par[:] = pack(model.with_z(self.scaling.z))
+        # below, which needs the forces under this phase's stiffness first; an adaptive Z
+        # not yet chosen is chosen there from those forces, so until then the law is packed
+        # off (evaluating the forces writes no history: the law does not act in it)
+        choose_z = phase.pressure_solution and self.scaling.z is None
+        st.par[:] = pack(replace(model, pressure_solution=replace(
+            model.pressure_solution, active=False)) if choose_z
+            else model.with_z(self.scaling.z))
         box = st.box
         if phase.kind in SERVO_KINDS:
             # the feed-forward carries on only from servo control into creep (a hold): the
@@ -464,6 +469,8 @@ class Simulation:
             box[P.VTOP] = 0.0
         st.evaluate()
         self.scaling.start_phase(phase, obs.wall_stress(st), model)
+        if choose_z:
+            st.par[:] = pack(model.with_z(self.scaling.z))
 
     def approach(self) -> None:
         """Lower a top plane that touches no sphere onto the highest sphere's top."""
