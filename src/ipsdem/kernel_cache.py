@@ -5,9 +5,8 @@ but a kernel inlines kernels of other files: the time-step loop of :mod:`ipsdem.
 inlines the contact laws of :mod:`ipsdem.contact` through :mod:`ipsdem.forces`.  After a
 change to one of those (an edit, or an upgrade that leaves ``engine.py`` as it was: pip
 leaves the cache files in ``__pycache__``), numba would load the loop's old machine code
-and run the old law.  (Seen in a working tree: the pair loop's dissolved overlap was
-rounded as the growth law had been written before an edit of
-``contact/pressure_solution.py``.)
+and run the old law: an edit of ``contact/pressure_solution.py`` alone would not reach the
+pair loop.
 
 :func:`install` puts locators in front of numba's own that stamp each ipsdem kernel's
 cache entry with numba's stamp and a digest of all the package's kernel sources

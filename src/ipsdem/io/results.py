@@ -421,6 +421,18 @@ class Results:
                 f" load cycles>")
 
 
+def _open_for_reading(path: Path):
+    """``path`` opened for reading, or a :class:`ResultsError` that says in words why not
+    (its ``reason``: the cause without the path), never h5py's internals."""
+    try:
+        return h5py.File(path, "r", locking=False)
+    except OSError as err:
+        kind, detail = inspect_file(path)
+        why = detail or (os.strerror(err.errno) if err.errno else type(err).__name__)
+        why = "it does not exist" if kind == "missing" else why
+        raise ResultsError(f"cannot read results file {path}: {why}", reason=why) from None
+
+
 def read_results(path: str | Path) -> Results:
     """Read a results file: its config, time series and snapshots as NumPy arrays.
 
@@ -430,13 +442,7 @@ def read_results(path: str | Path) -> Results:
     snapshots held the box.
     """
     path = Path(path)
-    try:
-        h5 = h5py.File(path, "r", locking=False)
-    except OSError as err:
-        kind, detail = inspect_file(path)  # in words, without h5py's internals
-        why = detail or (os.strerror(err.errno) if err.errno else type(err).__name__)
-        raise ResultsError(f"cannot read results file {path}: "
-                           f"{'it does not exist' if kind == 'missing' else why}") from None
+    h5 = _open_for_reading(path)
     try:
         with h5:
             if "timeseries" not in h5 or "config" not in h5.attrs:
@@ -539,13 +545,7 @@ def read_info(path: str | Path) -> ResultsInfo:
     the cause in words); a file that lacks a part has it None (see :class:`ResultsInfo`).
     """
     path = Path(path)
-    try:
-        h5 = h5py.File(path, "r", locking=False)
-    except OSError as err:
-        kind, detail = inspect_file(path)  # in words, without h5py's internals
-        why = detail or (os.strerror(err.errno) if err.errno else type(err).__name__)
-        why = "it does not exist" if kind == "missing" else why
-        raise ResultsError(f"cannot read results file {path}: {why}", reason=why) from None
+    h5 = _open_for_reading(path)
     try:
         with h5:
             attrs = h5.attrs
