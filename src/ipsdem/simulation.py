@@ -247,21 +247,20 @@ def _starting_state(cfg: Config) -> State:
 def check_overlaps(x: np.ndarray, r: np.ndarray, box: np.ndarray, max_overlap: float) -> None:
     """Spheres that overlap by more than ``max_overlap`` of the smaller radius (the blow-up
     guard's limit, which would stop the run at its first step) are an input error that
-    names them."""
-    from scipy.spatial import cKDTree
+    names them.  The intersecting pairs come from the run's own cell list
+    (:func:`ipsdem.neighbors.build_pairs` with no skin), whose kernel the run loads anyway."""
+    from ipsdem.neighbors import build_pairs
 
     pts = np.array(x, dtype=float)
+    r = np.asarray(r, dtype=float)
     size = None
     if int(box[P.LATERAL]) == P.LATERAL_PERIODIC:
-        lx, ly = float(box[P.LX]), float(box[P.LY])
-        pts[:, 0] %= lx
-        pts[:, 1] %= ly
-        pts[:, 2] -= pts[:, 2].min()
-        size = [lx, ly, 4.0 * (pts[:, 2].max() + 2.0 * r.max()) + 1.0]  # z: no wrap
-    pairs = cKDTree(pts, boxsize=size).query_pairs(2.0 * float(r.max()), output_type="ndarray")
-    if not len(pairs):
+        size = (float(box[P.LX]), float(box[P.LY]))
+        pts[:, 0] %= size[0]
+        pts[:, 1] %= size[1]
+    i, j = build_pairs(pts, r, np.asarray(box, dtype=float), 0.0)[:2]
+    if not len(i):
         return
-    i, j = pairs[:, 0], pairs[:, 1]
     d = pts[i] - pts[j]
     if size is not None:
         for axis in (0, 1):
