@@ -13,6 +13,9 @@ from ipsdem.config import ConfigError, loads_config, parse_config
 from ipsdem.io.checkpoint import checkpoint_path
 from ipsdem.simulation import Simulation
 from ipsdem.sweep import (
+    NOT_RUN,
+    SweepError,
+    dependency_order,
     expand,
     local_cluster,
     make_cases,
@@ -176,6 +179,51 @@ def test_failed_case_is_reported_and_others_complete(scheduler, tmp_path):
     assert ipsdem.read_results(bad.results).status == "failed"
     table = outcome_table([ok, bad])
     assert "failed" in table and "blow-up" in table and "1 failed" in table
+
+
+FROM_A = """
+[sample]
+source = "checkpoint"
+path = "{source}.h5"
+[domain]
+lateral = "periodic"
+[[phase]]
+name = "hold"
+kind = "hold"
+stress = 1e6
+until = {{ steps = 100 }}
+"""
+
+
+def test_a_case_runs_after_the_case_it_starts_from_and_not_after_a_failed_one(scheduler,
+                                                                               tmp_path):
+    """``depends_on``: "b" starts from "a"'s saved state once "a" is done (one sweep, so
+    without waiting for the unrelated cases); "c" depends on a case that blows up and is
+    not run, with the reason."""
+    cases = [("a", parse_config(tomllib.loads(tiny()), base_dir=tmp_path)),
+             ("b", parse_config(tomllib.loads(FROM_A.format(source="a")), base_dir=tmp_path)),
+             ("bad", parse_config(tomllib.loads(tiny(extra_phases=MOVE.replace(
+                 "-0.01", "-2000.0"))), base_dir=tmp_path)),
+             ("c", parse_config(tomllib.loads(FROM_A.format(source="bad")),
+                                base_dir=tmp_path))]
+    a, b, bad, c = run_sweep(cases, tmp_path, scheduler=scheduler, progress=False,
+                             depends_on={"b": "a", "c": "bad"})
+    assert a.ok and b.ok and bad.status == "failed"
+    first = ipsdem.read_results(a.results)
+    then = ipsdem.read_results(b.results)
+    # b begins where a ended: its first sample is a's last state
+    np.testing.assert_allclose(then["porosity"][0], first["porosity"][-1], rtol=1e-9)
+    assert c.status == NOT_RUN and "its dependency bad did not complete" in c.error
+    assert not c.results.exists()
+    assert "1 failed, 1 not run" in outcome_table([a, b, bad, c])
+
+
+def test_dependency_order_puts_each_case_after_its_dependency():
+    assert dependency_order(["x", "y", "z"], {"x": "z"}) == ["y", "z", "x"]
+    with pytest.raises(SweepError, match="'w', which is not a case"):
+        dependency_order(["x"], {"x": "w"})
+    with pytest.raises(SweepError, match="form a cycle"):
+        dependency_order(["x", "y"], {"x": "y", "y": "x"})
 
 
 def test_rerun_skips_complete_resumes_checkpoint_restarts_stale(base, scheduler, tmp_path):

@@ -354,6 +354,45 @@ def run_case(name: str, config_toml: str, results: str, topic: str | None = None
     return out
 
 
+#: the status of a case whose dependency did not complete
+NOT_RUN = "not run"
+
+
+def run_case_after(dependency: dict, name: str, config_toml: str, results: str,
+                   topic: str | None = None) -> dict:
+    """:func:`run_case`, once the case this one depends on has finished (``dependency``:
+    that case's outcome, which dask hands over when it is done); not run where that
+    case did not complete (its results are this one's input)."""
+    if dependency.get("status") != "complete":
+        why = dependency.get("error") or dependency.get("status")
+        return {"name": name, "action": "none", "status": NOT_RUN, "detail": "",
+                "error": f"its dependency {dependency.get('name')} did not complete ({why})",
+                "seconds": 0.0}
+    return run_case(name, config_toml, results, topic)
+
+
+def dependency_order(names: list[str], depends_on: dict[str, str]) -> list[str]:
+    """``names`` with every case after the case it depends on (otherwise in the given
+    order); a SweepError for a dependency that is not a case of the sweep, or a cycle."""
+    known = set(names)
+    for name, dep in depends_on.items():
+        if name not in known:
+            raise SweepError(f"depends_on names {name!r}, which is not a case of the sweep")
+        if dep not in known:
+            raise SweepError(f"case {name!r} depends on {dep!r}, which is not a case of the "
+                             "sweep")
+    order, placed = [], set()
+    while len(order) < len(names):
+        ready = [n for n in names if n not in placed
+                 and (depends_on.get(n) is None or depends_on[n] in placed)]
+        if not ready:
+            rest = sorted(known - placed)
+            raise SweepError(f"the dependencies of {', '.join(rest)} form a cycle")
+        order += ready
+        placed.update(ready)
+    return order
+
+
 # --- the sweep -------------------------------------------------------------------
 @dataclass
 class CaseResult:
@@ -361,7 +400,7 @@ class CaseResult:
 
     name: str
     action: str  # "skip" (already complete), "resume" or "run"
-    status: str  # "complete" or "failed"
+    status: str  # "complete", "failed" or "not run" (its dependency did not complete)
     results: Path
     detail: str = ""  # the run's summary line
     error: str | None = None  # why it failed
@@ -413,8 +452,14 @@ def _client(scheduler, workers: int | None, threads_per_worker: int):
 
 def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=None,
               workers: int | None = None, threads_per_worker: int = 1,
-              progress: bool = True) -> list[CaseResult]:
-    """Run every case as an independent task on dask.distributed; return their outcomes.
+              progress: bool = True,
+              depends_on: dict[str, str] | None = None) -> list[CaseResult]:
+    """Run every case as a task on dask.distributed; return their outcomes.
+
+    ``depends_on`` maps a case to the case whose results it starts from (``[sample]
+    source = "checkpoint"``): dask runs it once that case has finished, and not at all
+    (status ``"not run"``) where that case did not complete; the others run as soon as a
+    worker is free.
 
     ``scheduler``: None starts a local cluster (``workers`` processes, default
     one per core, on 127.0.0.1, no dashboard) for the sweep; an address
@@ -434,6 +479,8 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise SweepError(f"case names repeat: {', '.join(dup)}")
+    depends_on = dict(depends_on or {})
+    order = dependency_order(names, depends_on)
     out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     jobs = []
@@ -476,9 +523,18 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
                 client.subscribe_topic(topic, on_start)
             except Exception:  # noqa: BLE001 - progress is a nicety
                 pass
-        for name, text, path in jobs:
-            fut = client.submit(run_case, name, text, path, topic if progress else None,
-                                key=f"ipsdem-case-{name}-{uuid.uuid4().hex[:8]}", pure=False)
+        by_name = {name: (text, path) for name, text, path in jobs}
+        future_of = {}
+        for name in order:  # a case's dependency is submitted before it
+            text, path = by_name[name]
+            key = f"ipsdem-case-{name}-{uuid.uuid4().hex[:8]}"
+            t = topic if progress else None
+            if name in depends_on:
+                fut = client.submit(run_case_after, future_of[depends_on[name]], name, text,
+                                    path, t, key=key, pure=False)
+            else:
+                fut = client.submit(run_case, name, text, path, t, key=key, pure=False)
+            future_of[name] = fut
             futures[fut] = (name, path)
         with lock:
             show()
@@ -490,8 +546,15 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
                                  results=Path(path), detail=r["detail"], error=r["error"],
                                  seconds=r["seconds"])
             except Exception as err:  # noqa: BLE001 - e.g. the worker died (KilledWorker)
-                res = CaseResult(name=name, action="run", status="failed", results=Path(path),
-                                 error=f"{type(err).__name__}: {err}")
+                dep = outcomes.get(depends_on.get(name))
+                if dep is not None and not dep.ok:  # the error is its dependency's
+                    res = CaseResult(name=name, action="none", status=NOT_RUN,
+                                     results=Path(path),
+                                     error=f"its dependency {dep.name} did not complete "
+                                           f"({dep.error or dep.status})")
+                else:
+                    res = CaseResult(name=name, action="run", status="failed",
+                                     results=Path(path), error=f"{type(err).__name__}: {err}")
             outcomes[name] = res
             with lock:
                 finished.add(name)
@@ -524,7 +587,7 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
 
 def outcome_table(results: list[CaseResult]) -> str:
     """The outcomes as a plain-text table: case, action, status, seconds, detail."""
-    action = {"skip": "skipped", "resume": "resumed", "run": "ran"}
+    action = {"skip": "skipped", "resume": "resumed", "run": "ran", "none": "-"}
     rows = [("case", "action", "status", "seconds", "detail")]
     for r in results:
         detail = r.error if r.error else r.detail
@@ -535,8 +598,12 @@ def outcome_table(results: list[CaseResult]) -> str:
     lines = ["  ".join(cell.ljust(w) for cell, w in zip(row[:4], widths)) + "  " + row[4]
              for row in rows]
     n_ok = sum(r.ok for r in results)
+    n_skipped = sum(r.status == NOT_RUN for r in results)
+    n_failed = len(results) - n_ok - n_skipped
     lines.append(f"{n_ok} of {len(results)} cases complete"
-                 + (f", {len(results) - n_ok} failed" if n_ok < len(results) else ""))
+                 + (f", {n_failed} failed" if n_failed else "")
+                 + (f", {n_skipped} not run (their dependency did not complete)"
+                    if n_skipped else ""))
     return "\n".join(line.rstrip() for line in lines)
 
 

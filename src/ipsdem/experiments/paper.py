@@ -76,24 +76,21 @@ def _wall(recorded: float | None, res, earlier: float | None) -> float:
 
 def run_set(p: SetPlan, out_dir: Path, scheduler=None, workers=None,
             progress: bool = True) -> dict:
-    """Run the set's runs (dependencies first); write and return the manifest."""
-    from ipsdem.sweep import run_sweep
+    """Run the set's runs, each that starts from another's results once that one has
+    finished (one sweep: :func:`ipsdem.sweep.run_sweep` with ``depends_on``); write and
+    return the manifest."""
+    from ipsdem.sweep import NOT_RUN, run_sweep
 
     out_dir.mkdir(parents=True, exist_ok=True)
     write_configs(p, out_dir)
-    outcomes = {}
     earlier = _earlier_walls(out_dir)
-    waves = [[r for r in p.runs if r.depends_on is None],
-             [r for r in p.runs if r.depends_on is not None]]
-    for wave in waves:
-        if not wave:
-            continue
-        ready = [r for r in wave if r.depends_on is None or
-                 outcomes.get(r.depends_on) is not None and outcomes[r.depends_on].ok]
-        cases = [(r.name, parse_config(r.config, base_dir=out_dir)) for r in ready]
-        for res in run_sweep(cases, out_dir, scheduler=scheduler, workers=workers,
-                             progress=progress):
-            outcomes[res.name] = res
+    # a dependent's config names its sample's results file, which does not exist yet:
+    # parse_config checks only the text here; the run itself checks the file when it starts
+    cases = [(r.name, parse_config(r.config, base_dir=out_dir)) for r in p.runs]
+    depends = {r.name: r.depends_on for r in p.runs if r.depends_on is not None}
+    outcomes = {res.name: res for res in run_sweep(cases, out_dir, scheduler=scheduler,
+                                                   workers=workers, progress=progress,
+                                                   depends_on=depends)}
     runs = []
     for r in p.runs:
         res = outcomes.get(r.name)
@@ -103,7 +100,8 @@ def run_set(p: SetPlan, out_dir: Path, scheduler=None, workers=None,
             "name": r.name,
             "results": results.name,
             "params": r.params,
-            "status": res.status if res is not None else "not run (its sample failed)",
+            "status": ("not run (its sample failed)" if res is None or res.status == NOT_RUN
+                       else res.status),
             "error": res.error if res is not None else None,
             "wall_seconds": _wall(wall, res, earlier.get(r.name)),
             "steps": steps,
