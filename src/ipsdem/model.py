@@ -376,7 +376,6 @@ class Boundary:
         return Boundary(Lateral.CYLINDER, bottom, radius=radius)
 
 
-
 def pack_box(boundary: Boundary, top: float) -> np.ndarray:
     """The boundary record ``box`` (length ``NBOX``, :mod:`ipsdem.params`) of ``boundary``
     with the top plane at height ``top``, at rest and fixed, before any phase: nothing
