@@ -212,13 +212,9 @@ def _needed(todo: list, d: Path) -> list:
 
 
 def _complete(path: Path) -> bool:
-    import h5py
+    from ipsdem.io.results import read_attrs
 
-    try:
-        with h5py.File(path, "r") as h:
-            return h.attrs.get("status") == "complete"
-    except OSError:
-        return False
+    return (read_attrs(path, ("status",)) or {}).get("status") == "complete"
 
 
 def _stage(name: str, toml_text: str, results: str, *after: dict) -> dict:
