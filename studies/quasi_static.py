@@ -90,7 +90,6 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-import tomli_w
 
 ROOT = Path(__file__).resolve().parents[1]
 #: set B's sample: the config of the time-to-solution benchmark's first step
@@ -217,42 +216,28 @@ def _complete(path: Path) -> bool:
     return (read_attrs(path, ("status",)) or {}).get("status") == "complete"
 
 
-def _stage(name: str, toml_text: str, results: str, *after: dict) -> dict:
-    from ipsdem.sweep import run_case
-
-    failed = [a["name"] for a in after if a.get("status") != "complete"]
-    if failed:
-        return {"name": name, "status": "failed", "error": f"waits for failed {failed}"}
-    return run_case(name, toml_text, results)
-
-
 def run_study(args) -> None:
-    from distributed import Client, as_completed
-    from tqdm import tqdm
+    """Every seed's stages as one sweep on a local cluster (ipsdem's orchestrator), each
+    stage once the stages it starts from are complete (``seedN/STAGE.h5``)."""
+    from ipsdem.config import parse_config
+    from ipsdem.sweep import run_sweep
 
-    from ipsdem.sweep import local_cluster
-
-    with local_cluster(args.workers) as cluster, Client(cluster) as client:
-        futures = {}
-        for seed in args.seeds:
-            d = args.out / f"seed{seed}"
-            d.mkdir(parents=True, exist_ok=True)
-            todo = stages(seed, args)
-            if args.keep_complete:
-                todo = _needed(todo, d)
-            for name, cfg, after in todo:
-                text = tomli_w.dumps(cfg)
-                (d / f"{name}.toml").write_text(text)
-                futures[(seed, name)] = client.submit(
-                    _stage, f"seed{seed}/{name}", text, str(d / f"{name}.h5"),
-                    *[futures[(seed, a)] for a in after if (seed, a) in futures],
-                    key=f"seed{seed}-{name}", pure=False)
-        with tqdm(total=len(futures), desc="stages", unit="run") as bar:
-            for fut in as_completed(list(futures.values())):
-                out = fut.result()
-                bar.update(1)
-                if out.get("status") != "complete":
-                    tqdm.write(f"{out['name']}: {out.get('error')}")
+    cases, depends = [], {}
+    for seed in args.seeds:
+        d = args.out / f"seed{seed}"
+        d.mkdir(parents=True, exist_ok=True)
+        todo = stages(seed, args)
+        if args.keep_complete:
+            todo = _needed(todo, d)
+        names = {name for name, _, _ in todo}
+        for name, cfg, after in todo:
+            case = f"seed{seed}/{name}"
+            cases.append((case, parse_config(cfg, base_dir=d)))
+            # a stage left out (complete, with --keep-complete) is no dependency
+            deps = [f"seed{seed}/{a}" for a in after if a in names]
+            if deps:
+                depends[case] = deps
+    run_sweep(cases, args.out, workers=args.workers, depends_on=depends)
 
 
 def _after_skip(ts, skip: float) -> tuple[dict, float]:

@@ -7,6 +7,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+import tomli_w
 
 from ipsdem.config import loads_config
 
@@ -59,7 +60,7 @@ def stage_args(study, tmp_path, **settings):
 
 def stage_configs(study, args, seed=3):
     """Each stage's validated config and the stages it waits for, by name, in order."""
-    return {name: (loads_config(study.tomli_w.dumps(cfg)), after)
+    return {name: (loads_config(tomli_w.dumps(cfg)), after)
             for name, cfg, after in study.stages(seed, args)}
 
 
@@ -70,16 +71,16 @@ def test_every_stage_is_a_valid_config_chained_to_the_one_before(study, tmp_path
     assert names == ["make", "to0.4300", "w0.4300_I1e-04", "w0.4300_I1e-05", "w0.4300_Z2e-14",
                      "to0.4100", "w0.4100_I1e-04", "w0.4100_I1e-05", "w0.4100_Z2e-14"]
     for name, cfg, after in stages:
-        c = loads_config(study.tomli_w.dumps(cfg))
+        c = loads_config(tomli_w.dumps(cfg))
         if name == "make":
             assert c.run.seed == 7 and after == []
             continue
         assert Path(c.sample.path).name == f"{after[0]}.h5"
         assert c.phase[-1].stress == 1.0e6 and c.material.friction == 0.6
-    window = loads_config(study.tomli_w.dumps(stages[3][1]))
+    window = loads_config(tomli_w.dumps(stages[3][1]))
     assert window.pressure_solution.adaptive.inertial_number == pytest.approx(1e-5)
     assert window.phase[0].until.porosity == pytest.approx(0.427)
-    fixed = loads_config(study.tomli_w.dumps(stages[4][1]))
+    fixed = loads_config(tomli_w.dumps(stages[4][1]))
     assert fixed.pressure_solution.scaling == "fixed" and fixed.pressure_solution.z == 2e-14
 
 

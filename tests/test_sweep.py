@@ -224,6 +224,15 @@ def test_dependency_order_puts_each_case_after_its_dependency():
         dependency_order(["x"], {"x": "w"})
     with pytest.raises(SweepError, match="form a cycle"):
         dependency_order(["x", "y"], {"x": "y", "y": "x"})
+    # several dependencies: after all of them
+    assert dependency_order(["x", "y", "z"], {"x": ["y", "z"], "y": "z"}) == ["z", "y", "x"]
+
+
+@pytest.mark.parametrize("name", ["a/../b", "../a", "a//b", "/a", "a b"])
+def test_a_case_name_is_safe_file_names_under_the_output_folder(name, tmp_path):
+    cfg = parse_config(tomllib.loads(tiny()), base_dir=tmp_path)
+    with pytest.raises(SweepError, match="not a safe file name"):
+        run_sweep([(name, cfg)], tmp_path, progress=False)
 
 
 def test_rerun_skips_complete_resumes_checkpoint_restarts_stale(base, scheduler, tmp_path):

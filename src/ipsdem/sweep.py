@@ -358,33 +358,42 @@ def run_case(name: str, config_toml: str, results: str, topic: str | None = None
 NOT_RUN = "not run"
 
 
-def run_case_after(dependency: dict, name: str, config_toml: str, results: str,
-                   topic: str | None = None) -> dict:
-    """:func:`run_case`, once the case this one depends on has finished (``dependency``:
-    that case's outcome, which dask hands over when it is done); not run where that
-    case did not complete (its results are this one's input)."""
-    if dependency.get("status") != "complete":
-        why = dependency.get("error") or dependency.get("status")
-        return {"name": name, "action": "none", "status": NOT_RUN, "detail": "",
-                "error": f"its dependency {dependency.get('name')} did not complete ({why})",
-                "seconds": 0.0}
+def run_case_after(name: str, config_toml: str, results: str, topic: str | None,
+                   *dependencies: dict) -> dict:
+    """:func:`run_case`, once the cases this one depends on have finished
+    (``dependencies``: their outcomes, which dask hands over when they are done); not run
+    where one of them did not complete (its results are this one's input)."""
+    for dep in dependencies:
+        if dep.get("status") != "complete":
+            why = dep.get("error") or dep.get("status")
+            return {"name": name, "action": "none", "status": NOT_RUN, "detail": "",
+                    "error": f"its dependency {dep.get('name')} did not complete ({why})",
+                    "seconds": 0.0}
     return run_case(name, config_toml, results, topic)
 
 
-def dependency_order(names: list[str], depends_on: dict[str, str]) -> list[str]:
-    """``names`` with every case after the case it depends on (otherwise in the given
-    order); a SweepError for a dependency that is not a case of the sweep, or a cycle."""
+def _as_names(deps) -> tuple[str, ...]:
+    """One dependency's name, or several, as a tuple."""
+    return (deps,) if isinstance(deps, str) else tuple(deps)
+
+
+def dependency_order(names: list[str], depends_on: dict) -> list[str]:
+    """``names`` with every case after the cases it depends on (``depends_on``: a name, or
+    a list of names, for each case that has any; otherwise in the given order); a
+    SweepError for a dependency that is not a case of the sweep, or a cycle."""
     known = set(names)
-    for name, dep in depends_on.items():
+    deps = {name: _as_names(d) for name, d in depends_on.items()}
+    for name, these in deps.items():
         if name not in known:
             raise SweepError(f"depends_on names {name!r}, which is not a case of the sweep")
-        if dep not in known:
-            raise SweepError(f"case {name!r} depends on {dep!r}, which is not a case of the "
-                             "sweep")
+        for dep in these:
+            if dep not in known:
+                raise SweepError(f"case {name!r} depends on {dep!r}, which is not a case of "
+                                 "the sweep")
     order, placed = [], set()
     while len(order) < len(names):
         ready = [n for n in names if n not in placed
-                 and (depends_on.get(n) is None or depends_on[n] in placed)]
+                 and all(d in placed for d in deps.get(n, ()))]
         if not ready:
             rest = sorted(known - placed)
             raise SweepError(f"the dependencies of {', '.join(rest)} form a cycle")
@@ -453,13 +462,14 @@ def _client(scheduler, workers: int | None, threads_per_worker: int):
 def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=None,
               workers: int | None = None, threads_per_worker: int = 1,
               progress: bool = True,
-              depends_on: dict[str, str] | None = None) -> list[CaseResult]:
+              depends_on: dict | None = None) -> list[CaseResult]:
     """Run every case as a task on dask.distributed; return their outcomes.
 
-    ``depends_on`` maps a case to the case whose results it starts from (``[sample]
-    source = "checkpoint"``): dask runs it once that case has finished, and not at all
-    (status ``"not run"``) where that case did not complete; the others run as soon as a
-    worker is free.
+    ``depends_on`` maps a case to the case (a name) or cases (a list) whose results it
+    starts from (``[sample] source = "checkpoint"``): dask runs it once those have
+    finished, and not at all (status ``"not run"``) where one did not complete; the
+    others run as soon as a worker is free.  A case name may hold folders
+    (``"seed1/creep"``: ``out_dir/seed1/creep.h5``), each part a safe file name.
 
     ``scheduler``: None starts a local cluster (``workers`` processes, default
     one per core, on 127.0.0.1, no dashboard) for the sweep; an address
@@ -474,12 +484,14 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
 
     names = [name for name, _ in cases]
     for name in names:
-        if not _SAFE.fullmatch(name) or name in (".", "..") or len(name) > 200:
+        parts = name.split("/")
+        if len(name) > 200 or not all(_SAFE.fullmatch(part) and part not in (".", "..")
+                                      for part in parts):
             raise SweepError(f"case name {name!r} is not a safe file name")
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
         raise SweepError(f"case names repeat: {', '.join(dup)}")
-    depends_on = dict(depends_on or {})
+    depends_on = {name: _as_names(d) for name, d in (depends_on or {}).items()}
     order = dependency_order(names, depends_on)
     out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -487,6 +499,7 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
     for name, cfg in cases:
         text = _sweep_config(cfg).to_toml()
         toml_path = out_dir / f"{name}.toml"
+        toml_path.parent.mkdir(parents=True, exist_ok=True)
         if not toml_path.exists() or toml_path.read_text() != text:
             toml_path.write_text(text)
         jobs.append((name, text, str(out_dir / f"{name}.h5")))
@@ -527,11 +540,12 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
         future_of = {}
         for name in order:  # a case's dependency is submitted before it
             text, path = by_name[name]
-            key = f"ipsdem-case-{name}-{uuid.uuid4().hex[:8]}"
+            key = f"ipsdem-case-{name.replace('/', '.')}-{uuid.uuid4().hex[:8]}"
             t = topic if progress else None
             if name in depends_on:
-                fut = client.submit(run_case_after, future_of[depends_on[name]], name, text,
-                                    path, t, key=key, pure=False)
+                fut = client.submit(run_case_after, name, text, path, t,
+                                    *[future_of[d] for d in depends_on[name]], key=key,
+                                    pure=False)
             else:
                 fut = client.submit(run_case, name, text, path, t, key=key, pure=False)
             future_of[name] = fut
@@ -546,8 +560,10 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
                                  results=Path(path), detail=r["detail"], error=r["error"],
                                  seconds=r["seconds"])
             except Exception as err:  # noqa: BLE001 - e.g. the worker died (KilledWorker)
-                dep = outcomes.get(depends_on.get(name))
-                if dep is not None and not dep.ok:  # the error is its dependency's
+                failed_deps = [outcomes[d] for d in depends_on.get(name, ())
+                               if d in outcomes and not outcomes[d].ok]
+                dep = failed_deps[0] if failed_deps else None
+                if dep is not None:  # the error is its dependency's
                     res = CaseResult(name=name, action="none", status=NOT_RUN,
                                      results=Path(path),
                                      error=f"its dependency {dep.name} did not complete "
@@ -560,7 +576,7 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
                 finished.add(name)
                 if not res.ok:
                     failed += 1
-                    bar.write(f"failed: {name}: {res.error}", file=sys.stderr)
+                    bar.write(f"{res.status}: {name}: {res.error}", file=sys.stderr)
                 show(refresh=False)
                 bar.update(1)
     except BaseException:
