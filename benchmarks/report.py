@@ -236,7 +236,7 @@ def render(records: list[dict], records_path: Path, runs: int = 10,
     earlier = all_runs[:-1]
     if earlier:
         room = MAX_LINES - len(body) - 6
-        shown = max(0, min(runs, room))
+        shown = max(0, min(runs, room, len(earlier)))
         if shown:
             body += ["", "## Earlier runs", "",
                      f"Latest first ({shown} of {len(earlier)}); a target's figures are in "
