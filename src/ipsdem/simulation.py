@@ -418,11 +418,24 @@ class Simulation:
     def wall_seconds(self) -> float:
         """The run's wall time so far, over all its calls, without the time spent compiling
         the kernels or loading them (a resumed run does so in its first step)."""
+        return self.progress.wall_seconds + self._call_seconds()
+
+    def _call_seconds(self) -> float:
+        """The wall time of the current :meth:`run` call so far (0 before one), without the
+        kernels' compile or cache-load time in it."""
         since = getattr(self, "_wall_start", None)
         if since is None:
-            return self.progress.wall_seconds
+            return 0.0
         kernels = self.compile_clock.seconds - self._kernel_seconds_at_start
-        return self.progress.wall_seconds + wallclock.perf_counter() - since - kernels
+        return wallclock.perf_counter() - since - kernels
+
+    def _summary(self, **fields) -> Summary:
+        """The summary of the state as it stands; ``fields`` as :class:`Summary`'s."""
+        st = self.state
+        return Summary(steps=st.step, model_time=st.time, porosity=obs.porosity(st),
+                       wall_stress=obs.wall_stress(st), coordination=obs.coordination(st),
+                       cycles=list(self.progress.cycle_porosity),
+                       ends=list(self.progress.ends), **fields)
 
     def progress_dict(self) -> dict:
         progress = asdict(self.progress)
@@ -527,7 +540,7 @@ class Simulation:
         self.ckpt = checkpoint_path(writer.path) if writer is not None else None
         self._last_ckpt_wall = wallclock.monotonic()
         self._stop = False
-        start = self._wall_start = wallclock.perf_counter()
+        self._wall_start = wallclock.perf_counter()
         self._kernel_seconds_at_start = self.compile_clock.seconds
         first_step = self.state.step
         status = "complete"
@@ -555,16 +568,10 @@ class Simulation:
                 signal.signal(signal.SIGINT, previous)
             if writer is not None:
                 writer.close(status, wall_seconds=self.wall_seconds())
-        st = self.state
         clock = self.compile_clock
-        return Summary(steps=st.step, steps_run=st.step - first_step, model_time=st.time,
-                       porosity=obs.porosity(st),
-                       wall_stress=obs.wall_stress(st), coordination=obs.coordination(st),
-                       wall_seconds=(wallclock.perf_counter() - start
-                                     - (clock.seconds - self._kernel_seconds_at_start)),
-                       status=status, cycles=list(self.progress.cycle_porosity),
-                       ends=list(self.progress.ends), kernel_seconds=clock.seconds,
-                       kernels_compiled=clock.compiled)
+        return self._summary(steps_run=self.state.step - first_step,
+                             wall_seconds=self._call_seconds(), status=status,
+                             kernel_seconds=clock.seconds, kernels_compiled=clock.compiled)
 
     def rebuild_results(self, results: str | Path, ck: Checkpoint, damage: str) -> Summary:
         """The results file of a finished run, rebuilt from its final checkpoint ``ck``
@@ -608,13 +615,8 @@ class Simulation:
             if lost:
                 told += (f"; {lost} snapshot(s) could not be recovered (the checkpoint holds "
                          "the final state only): run the configuration again to have them")
-        st = self.state
-        return Summary(steps=st.step, steps_run=0, model_time=st.time,
-                       porosity=obs.porosity(st), wall_stress=obs.wall_stress(st),
-                       coordination=obs.coordination(st),
-                       wall_seconds=self.progress.wall_seconds, status="complete",
-                       cycles=list(self.progress.cycle_porosity),
-                       ends=list(self.progress.ends), rebuilt=True, notes=[told])
+        return self._summary(steps_run=0, wall_seconds=self.progress.wall_seconds,
+                             status="complete", rebuilt=True, notes=[told])
 
     def _catch_interrupt(self):
         """Ctrl-C sets a flag; the loop then checkpoints and stops between chunks."""
