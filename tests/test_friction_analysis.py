@@ -18,6 +18,7 @@ from ipsdem.analysis.friction import (
     segments,
     steady_friction,
 )
+from ipsdem.analysis.friction import velocity_steps as step_states
 
 
 def velocity_steps(velocities, a_b, *, mu0=0.6, v0=1e-6, n=2000, dt=1.0, transient=0.003,
@@ -161,3 +162,28 @@ def test_friction_analysis_errors_name_what_is_wrong():
         healing_rate([])
     with pytest.raises(ValueError, match="one length"):
         holds(np.ones(3), np.ones(3), np.ones(2))
+
+
+def run_in_steps_hold_slide(a_b=0.004, mu0=0.6, n=100):
+    """Constant friction per segment: a run-in far above the steady law, steps to 1e-4 and
+    1e-6 on ``mu0 + a_b ln(v / 1e-5)``, a hold, and a healed slide at 1e-6."""
+    law = lambda vel: mu0 + a_b * math.log(vel / 1e-5)  # noqa: E731
+    parts = [(1e-5, law(1e-5) + 0.05), (1e-4, law(1e-4)), (1e-6, law(1e-6)), (0.0, 0.4),
+             (1e-6, law(1e-6) + 0.03)]
+    v = np.repeat([p[0] for p in parts], n)
+    mu = np.repeat([p[1] for p in parts], n)
+    return mu, v, law
+
+
+def test_velocity_steps_leave_out_the_run_in_and_the_slides_after_holds():
+    mu, v, law = run_in_steps_hold_slide()
+    assert len(steady_friction(mu, v)) == 4
+    steps = step_states(mu, v)
+    assert [s.velocity for s in steps] == [1e-4, 1e-6]
+    assert [s.friction for s in steps] == pytest.approx([law(1e-4), law(1e-6)], abs=1e-12)
+    assert a_minus_b(steps).value == pytest.approx(0.004, rel=1e-9)
+    # through every slide the run-in and the healed slide bias the fit
+    assert abs(a_minus_b(steady_friction(mu, v)).value - 0.004) > 1e-3
+    # a single slide, or slides separated by holds only, hold no step
+    assert step_states(mu[:100], v[:100]) == []
+    assert step_states(mu[200:], v[200:]) == []

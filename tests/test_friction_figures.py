@@ -11,6 +11,7 @@ import pytest
 from matplotlib.collections import PolyCollection
 
 from ipsdem.analysis.friction import a_minus_b, healing_rate, holds, segments, steady_friction
+from ipsdem.analysis.friction import velocity_steps as step_states
 from ipsdem.io.results import Results
 from ipsdem.plotting.figures import save_figure
 from ipsdem.plotting.friction_figures import (
@@ -19,9 +20,11 @@ from ipsdem.plotting.friction_figures import (
     plot_friction_series,
     plot_healing,
     plot_steady_friction,
+    plot_velocity_profile,
+    sliding_profile,
 )
 
-from test_friction_analysis import slide_hold_slide, velocity_steps
+from test_friction_analysis import run_in_steps_hold_slide, slide_hold_slide, velocity_steps
 
 VELOCITIES = [1e-6, 1e-5, 1e-4, 1e-3]
 
@@ -158,7 +161,62 @@ def test_friction_figures_from_a_results_object_and_from_partial_series(tmp_path
     assert all(p.stat().st_size > 0 for p in paths)
     # without velocity: the series figure and two figures that say what is missing
     paths = friction_figures({"time": t, "friction": mu}, tmp_path / "partial")
-    assert len(paths) == 6
+    assert len(paths) == 2 * len(NAMES)
     # without friction nothing can be drawn
     assert friction_figures({"time": t}, tmp_path / "none") == []
     assert not (tmp_path / "none").exists()
+
+
+def test_steady_figure_fits_the_velocity_steps_and_shows_the_other_slides_open(
+        tmp_path, monkeypatch):
+    mu, v, _ = run_in_steps_hold_slide()
+    steady, steps = steady_friction(mu, v), step_states(mu, v)
+    ax = plot_steady_friction(steady, steps=steps).get_axes()[0]
+    fitted = line(ax, "a - b = ")
+    assert np.polyfit(np.log(fitted.get_xdata()), fitted.get_ydata(), 1)[0] == \
+        pytest.approx(0.004, rel=1e-9)
+    assert "n = 2" in fitted.get_label()
+    marks = {c.get_label(): c.lines[0] for c in ax.containers}  # errorbar: label, markers
+    assert marks["velocity steps (fitted)"].get_mfc() == "k"
+    assert marks["run-in and slides after holds"].get_mfc() == "none"
+    assert len(marks["run-in and slides after holds"].get_xdata()) == 2
+    # friction_figures draws the steps' fit
+    seen = {}
+    import ipsdem.plotting.friction_figures as ff
+    real = ff.plot_steady_friction
+    monkeypatch.setattr(ff, "plot_steady_friction",
+                        lambda st, **kw: seen.update(kw) or real(st, **kw))
+    friction_figures({"time": np.arange(mu.size, dtype=float), "friction": mu,
+                      "load_velocity": v}, tmp_path)
+    assert seen["steps"] == steps
+
+
+def test_velocity_profile_figure_of_the_last_snapshot_while_the_plate_slides(tmp_path):
+    """A band of 6 m rising linearly from 3 m in a 12 m layer: the figure draws the
+    normalised profile and shades 0.1-0.9 of the band; a held plate's snapshot is passed
+    over for the last sliding one."""
+    from test_shear_profile import H, V_PLATE, band_profile, layer
+
+    from ipsdem.io.results import Box, Snapshot
+
+    x, v, r = layer(band_profile(3.0, 6.0), spread=0.0)
+    plate = np.where(x[:, 2] > H - 0.5, 2, np.where(x[:, 2] < 0.5, 1, 0)).astype(np.int8)
+    box = Box("periodic", bottom=0.0, top=H, lx=10.0, ly=10.0)
+    sliding = Snapshot(position=x, velocity=v, radius=r, plate=plate, box=box)
+    held = Snapshot(position=x, velocity=np.zeros_like(v), radius=r, plate=plate, box=box)
+    res = Results(path=Path("run.h5"), config="", version="", status="finished",
+                  phase_names=["shear"], timeseries={}, snapshots=[sliding, held])
+    profile, band = sliding_profile(res)
+    assert np.nanmax(profile.normalised) == pytest.approx(1.0, rel=1e-12)
+    assert band.width == pytest.approx(6.0, rel=1e-9)
+    ax = plot_velocity_profile(profile, band).get_axes()[0]
+    (drawn,) = [ln for ln in ax.get_lines() if ln.get_marker() == "o"]
+    np.testing.assert_allclose(drawn.get_xdata(), profile.normalised)
+    np.testing.assert_allclose(drawn.get_ydata(), profile.z)
+    assert any("width 6 m" in str(t.get_text()) for t in ax.get_legend().get_texts())
+    assert sliding_profile(Results(path=Path("run.h5"), config="", version="",
+                                   status="finished", phase_names=[], timeseries={},
+                                   snapshots=[held])) is None
+    res.timeseries.update(time=np.arange(10.0), friction=np.full(10, 0.4))
+    names = {p.name for p in friction_figures(res, tmp_path)}
+    assert "velocity_profile.png" in names

@@ -15,6 +15,7 @@ from ipsdem.analysis.shear_profile import (
     QUASI_STATIC_INERTIAL_NUMBER,
     inertial_number,
     nominal_shear_rate,
+    plate_velocity,
     shear_band,
     snapshot_profile,
     velocity_profile,
@@ -280,3 +281,15 @@ def test_errors_name_the_parameter():
         nominal_shear_rate(1.0, 0.0)
     with pytest.raises(ValueError, match="pressure"):
         inertial_number(1.0, 1.0, 1.0, 0.0)
+
+
+def test_plate_velocity_is_the_mean_of_the_spheres_glued_to_the_top_plate():
+    x, v, r = layer(lambda z: z / H)
+    plate = np.where(x[:, 2] > H - 0.5, 2, np.where(x[:, 2] < 0.5, 1, 0)).astype(np.int8)
+    v[plate == 2, 0] = V_PLATE
+    snap = Snapshot(position=x, velocity=v, radius=r, plate=plate)
+    assert plate_velocity(snap) == pytest.approx(V_PLATE, rel=1e-12)
+    # nothing glued to the top plate, or no plate array (before any shear phase): None
+    assert plate_velocity(Snapshot(position=x, velocity=v, radius=r,
+                                   plate=np.minimum(plate, 1))) is None
+    assert plate_velocity(Snapshot(position=x, velocity=v, radius=r)) is None

@@ -13,7 +13,9 @@ friction ``mu = tau / sigma_n`` and imposed (load-point) velocity ``v``:
   the means of ``batches`` consecutive blocks (derived; standard practice for correlated
   series, e.g. Flyvbjerg & Petersen 1989);
 * ``a - b = d mu_ss / d ln v`` (Marone 1998, eq. 5): the slope of a weighted least-squares
-  line through the steady-state frictions against ``ln v``, with its standard error;
+  line through the steady-state frictions against ``ln v``, with its standard error; the
+  **velocity steps** (:func:`velocity_steps`) are the slides that follow another slide,
+  the states to fit it through;
 * **healing**: after a hold of duration ``t_h`` the friction peaks on reloading;
   ``delta mu = mu_peak - mu_ss`` against the steady state before the hold grows as
   ``beta log10 t_h`` (Marone 1998, eq. 6); ``beta`` is the slope of the least-squares line
@@ -123,6 +125,31 @@ def steady_friction(friction, velocity, fraction: float = 0.5,
         tail = mu[seg.stop - max(1, int(round(fraction * n))):seg.stop]
         mean, err = batch_mean(tail, batches)
         out.append(Steady(seg.velocity, mean, err, int(tail.size)))
+    return out
+
+
+def velocity_steps(friction, velocity, fraction: float = 0.5,
+                   batches: int = 5) -> list[Steady]:
+    """The steady states of the velocity steps: the sliding segments that follow a sliding
+    segment at another velocity, in order.
+
+    The first slide (the run-in from rest) and every slide after a hold are left out: their
+    friction carries the run-in's fabric or the hold's healing peak, not the steady rate
+    dependence that ``a - b`` measures (Marone 1998, section 3: ``a - b`` from steps between
+    steady slides).  Same ``fraction`` and ``batches`` as :func:`steady_friction`.
+    """
+    v = np.asarray(velocity, dtype=float).ravel()
+    slides = iter(steady_friction(friction, v, fraction, batches))
+    out = []
+    previous = None
+    for seg in segments(v):
+        if seg.velocity == 0.0:
+            previous = None
+            continue
+        state = next(slides)
+        if previous is not None:
+            out.append(state)
+        previous = seg
     return out
 
 

@@ -51,12 +51,15 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ipsdem.engine.params import GLUED_TOP
+
 __all__ = [
     "QUASI_STATIC_INERTIAL_NUMBER",
     "ShearBand",
     "VelocityProfile",
     "inertial_number",
     "nominal_shear_rate",
+    "plate_velocity",
     "shear_band",
     "snapshot_profile",
     "velocity_profile",
@@ -190,6 +193,20 @@ def velocity_profile(positions, velocities, radii, *, bins=None, z_range=None,
         normalised = (mean - float(base_velocity)) / span
     return VelocityProfile(0.5 * (edges[:-1] + edges[1:]), edges, mean, normalised,
                            weight, count)
+
+
+def plate_velocity(snap) -> float | None:
+    """The top plate's x-velocity at a snapshot: the mean x-velocity of the spheres glued
+    to it (``snap["plate"] == GLUED_TOP``), which move rigidly with it (docs/model.md 6.4);
+    None for a snapshot without glued spheres.  Under a spring drive this is the plate's
+    own velocity, not the load point's."""
+    plate = snap.get("plate") if hasattr(snap, "get") else None
+    if plate is None:
+        return None
+    top = np.asarray(plate) == GLUED_TOP
+    if not top.any():
+        return None
+    return float(np.mean(np.asarray(snap["velocity"], dtype=float)[top, 0]))
 
 
 def snapshot_profile(snap, *, bins=None, plate_velocity: float | None = None,

@@ -3,12 +3,16 @@
 - :func:`plot_friction_series`: friction, and where given layer thickness and porosity,
   against time, with each segment of constant imposed velocity shaded (holds grey);
 - :func:`plot_steady_friction`: the steady-state friction of each velocity against the
-  velocity (log axis) with its standard error, and the ``a - b`` line with its error;
+  velocity (log axis) with its standard error, and the ``a - b`` line with its error
+  through the velocity steps;
 - :func:`plot_healing`: the friction gain after each hold against the hold time (log
   axis), and the ``beta`` line with its error;
-- :func:`friction_figures`: all three from a run's time series (a results object or a
-  mapping with ``time``, ``friction``, ``load_velocity``, ``thickness``, ``porosity``, the
-  names a shear run writes; any of them may be missing), written as PNG and PDF.
+- :func:`plot_velocity_profile`: the normalised x-velocity across the layer from plate to
+  plate, with the shear band's 10-90 % heights (:mod:`ipsdem.analysis.shear_profile`);
+- :func:`friction_figures`: all four from a run (a results object, whose last snapshot
+  taken while the plate slides gives the profile, or a mapping of time series with
+  ``time``, ``friction``, ``load_velocity``, ``thickness``, ``porosity``, the names a
+  shear run writes; any of them may be missing), written as PNG and PDF.
 
 The figures take arrays and the named tuples of :mod:`ipsdem.analysis.friction`, so they
 need no results file.  Drawn on matplotlib's Agg canvas (no display) with
@@ -39,14 +43,22 @@ from ipsdem.analysis.friction import (
     holds,
     segments,
     steady_friction,
+    velocity_steps,
+)
+from ipsdem.analysis.shear_profile import (
+    ShearBand,
+    VelocityProfile,
+    plate_velocity,
+    shear_band,
+    snapshot_profile,
 )
 from ipsdem.plotting.figures import new_figure, save_figure
 
 __all__ = ["friction_figures", "plot_friction_series", "plot_healing",
-           "plot_steady_friction"]
+           "plot_steady_friction", "plot_velocity_profile"]
 
 #: the figures :func:`friction_figures` writes
-NAMES = ("friction_series", "steady_friction", "healing")
+NAMES = ("friction_series", "steady_friction", "healing", "velocity_profile")
 SLIDE_COLOURS = ("#dbe9f6", "#fbe3d0")  # alternate sliding segments
 HOLD_COLOUR = "0.85"
 FIT_COLOUR = "tab:red"
@@ -165,27 +177,42 @@ def _log_axes(xlabel: str, ylabel: str, title: str):
 
 
 def plot_steady_friction(steady: list[Steady], fit: Slope | None = None, *,
+                         steps: list[Steady] | None = None,
                          title: str | None = None) -> Figure:
     """Steady-state friction against load-point velocity (log axis) with the standard
     errors, and the line ``mu_ss = mu_c + (a - b) ln(v / v_c)`` through the centroid
     ``(ln v_c, mu_c)`` of the fit (Marone 1998, eq. 5).
 
     ``fit``: the ``a - b`` of :func:`~ipsdem.analysis.friction.a_minus_b`; computed from
-    ``steady`` when None and there are two velocities at least.
+    ``steps`` (or, without them, from ``steady``) when None and there are two velocities
+    at least.  ``steps``: the velocity steps among ``steady``
+    (:func:`~ipsdem.analysis.friction.velocity_steps`); drawn filled, the other slides
+    (run-in, reloading after holds) open, outside the fit.
     """
     fig, ax = _log_axes("load-point velocity [m/s]", "steady-state friction [-]",
                         title or "Steady-state friction against velocity")
     if not steady:
         _message(ax, "no sliding segment")
         return fig
-    v = np.abs([s.velocity for s in steady])
-    mu = np.array([s.friction for s in steady])
-    err = np.array([s.stderr for s in steady])
-    shown = np.where(np.isfinite(err), err, 0.0)
-    ax.errorbar(v, mu, yerr=shown, fmt="o", color="k", ms=5, capsize=3,
-                label="steady state +- standard error")
-    if fit is None and len(steady) >= 2 and np.unique(v).size >= 2:
-        fit = a_minus_b(steady)
+    fitted = steady if steps is None else steps
+    others = [] if steps is None else [s for s in steady if s not in steps]
+    for states, face, label in ((fitted, "k", "steady state +- standard error"
+                                 if steps is None else "velocity steps (fitted)"),
+                                (others, "none", "run-in and slides after holds")):
+        if states:
+            err = np.array([s.stderr for s in states])
+            ax.errorbar(np.abs([s.velocity for s in states]),
+                        [s.friction for s in states],
+                        yerr=np.where(np.isfinite(err), err, 0.0), fmt="o", color="k",
+                        mfc=face, ms=5, capsize=3, label=label)
+    if not fitted:
+        ax.legend(fontsize=8)
+        return fig
+    v = np.abs([s.velocity for s in fitted])
+    mu = np.array([s.friction for s in fitted])
+    err = np.array([s.stderr for s in fitted])
+    if fit is None and len(fitted) >= 2 and np.unique(v).size >= 2:
+        fit = a_minus_b(fitted)
     if fit is not None:
         xm, ym = _centroid(np.log(v), mu, err)
         vs = np.geomspace(v.min(), v.max(), 50) if v.max() > v.min() else v
@@ -223,6 +250,45 @@ def plot_healing(heals: list[Heal], fit: Slope | None = None, *,
     return fig
 
 
+def plot_velocity_profile(profile: VelocityProfile | None, band: ShearBand | None = None,
+                          *, title: str | None = None) -> Figure:
+    """The normalised x-velocity of each bin (``profile.normalised``: 0 at the bottom
+    plate, 1 at the top one) against height, from plate to plate, with the heights at
+    which it reaches 0.1 and 0.9 (``band``) and the band's width in the legend.
+    ``profile`` None gives a figure that says there is no snapshot of a sliding plate."""
+    fig = new_figure(4.8, 5.6)
+    ax = fig.add_subplot()
+    ax.set_xlabel("x-velocity / plate velocity [-]")
+    ax.set_ylabel("height z [m]")
+    ax.set_title(title or "Velocity profile across the layer")
+    if profile is None:
+        _message(ax, "no snapshot while a plate slides")
+        return fig
+    ax.plot(profile.normalised, profile.z, "o-", color="k", ms=3, lw=0.8,
+            label="bin mean (volume-weighted)")
+    ax.axvline(0.0, color="0.6", lw=0.6)
+    ax.axvline(1.0, color="0.6", lw=0.6)
+    ax.set_ylim(profile.edges[0], profile.edges[-1])
+    if band is not None and math.isfinite(band.width):
+        ax.axhspan(band.lower, band.upper, color=FIT_COLOUR, alpha=0.15, lw=0,
+                   label=f"0.1 to 0.9: width {band.width:.3g} m")
+    ax.legend(fontsize=8, loc="upper left")
+    return fig
+
+
+def sliding_profile(results) -> tuple[VelocityProfile, ShearBand] | None:
+    """The profile and shear band of the last snapshot taken while the top plate slides
+    (its glued spheres' mean x-velocity non-zero), of a results object or a list of
+    snapshots; None without one."""
+    snapshots = getattr(results, "snapshots", results)
+    for snap in reversed(snapshots if isinstance(snapshots, list) else []):
+        v = plate_velocity(snap)
+        if v is not None and v != 0.0:
+            profile = snapshot_profile(snap, plate_velocity=v)
+            return profile, shear_band(profile.edges, profile.normalised)
+    return None
+
+
 def _get(results, name: str):
     """The time series ``name`` of a results object or a mapping, or None where absent."""
     series = getattr(results, "timeseries", results)
@@ -232,15 +298,17 @@ def _get(results, name: str):
         return None
 
 
-def friction_figures(results, out_dir, *, fraction: float = 0.5, batches: int = 5
-                     ) -> list[Path]:
-    """Write the three friction figures (``friction_series``, ``steady_friction``,
-    ``healing``; PNG and PDF) of a run to ``out_dir``; returns their paths.
+def friction_figures(results, out_dir, *, fraction: float = 0.5, batches: int = 5,
+                     snapshots=None) -> list[Path]:
+    """Write the four figures (``friction_series``, ``steady_friction``, ``healing``,
+    ``velocity_profile``; PNG and PDF) of a run to ``out_dir``; returns their paths.
 
     ``results``: a :class:`~ipsdem.io.results.Results` or a mapping of time series.  It
     needs ``time`` and ``friction`` (nothing is written without them); ``load_velocity``
     (the imposed velocity of each phase) gives the segments, the steady states and the holds;
-    ``thickness`` and ``porosity`` are drawn where present.  ``fraction`` and
+    ``thickness`` and ``porosity`` are drawn where present; the velocity profile is that of
+    :func:`sliding_profile` of ``snapshots`` (by default the results object's own; pass
+    them with a mapping of time series).  ``fraction`` and
     ``batches``: as in :func:`~ipsdem.analysis.friction.steady_friction`.
     """
     t, mu = _get(results, "time"), _get(results, "friction")
@@ -252,7 +320,10 @@ def friction_figures(results, out_dir, *, fraction: float = 0.5, batches: int = 
                                              porosity=_get(results, "porosity")),
                         out_dir, NAMES[0])
     steady = steady_friction(mu, v, fraction, batches) if v is not None else []
-    paths += save_figure(plot_steady_friction(steady), out_dir, NAMES[1])
+    steps = velocity_steps(mu, v, fraction, batches) if v is not None else []
+    paths += save_figure(plot_steady_friction(steady, steps=steps), out_dir, NAMES[1])
     heals = holds(t, mu, v, fraction) if v is not None else []
     paths += save_figure(plot_healing(heals), out_dir, NAMES[2])
+    found = sliding_profile(results if snapshots is None else list(snapshots))
+    paths += save_figure(plot_velocity_profile(*(found or (None,))), out_dir, NAMES[3])
     return paths
