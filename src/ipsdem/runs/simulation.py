@@ -13,7 +13,7 @@ import math
 import signal
 import threading
 import time as wallclock
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numba
@@ -470,14 +470,12 @@ class Simulation:
         mode for ``phase``."""
         st, cfg, d = self.state, self.cfg, self.derived
         model = self.model.for_phase(phase)
-        # at the Z in force: a phase with pressure solution gets its own from the scaling
-        # below, which needs the forces under this phase's stiffness first; an adaptive Z
-        # not yet chosen is chosen there from those forces, so until then the law is packed
-        # off (evaluating the forces writes no history: the law does not act in it)
-        choose_z = phase.pressure_solution and self.scaling.z is None
-        st.par[:] = pack(replace(model, pressure_solution=replace(
-            model.pressure_solution, active=False)) if choose_z
-            else model.with_z(self.scaling.z))
+        # packed once, at the Z in force; the scaling gives the kernels the phase's own Z
+        # (start_phase, below) from the forces under this phase's stiffness.  An adaptive Z
+        # not chosen yet is chosen there, so until then its slot holds 0: the evaluation of
+        # the forces does not read it (it advances no history, and Z acts only on that)
+        z = self.scaling.z
+        st.par[:] = pack(model.with_z(0.0 if z is None else z))
         box = st.box
         if phase.kind in SERVO_KINDS:
             # the feed-forward carries on only from servo control into a phase that keeps
@@ -506,8 +504,6 @@ class Simulation:
         if phase.kind == "shear":
             shear.drive(box, phase.shear_velocity, phase.load_stiffness)
         self.scaling.start_phase(phase, obs.wall_stress(st), model)
-        if choose_z:
-            st.par[:] = pack(model.with_z(self.scaling.z))
 
     def _glue(self, phase: Phase) -> None:
         """Glue the spheres near the planes to the plates, for the run's first shear phase."""
