@@ -260,7 +260,10 @@ def check_overlaps(x: np.ndarray, r: np.ndarray, box: np.ndarray, max_overlap: f
     guard's limit, which would stop the run at its first step) are an input error that
     names them.  The intersecting pairs come from the run's own cell list
     (:func:`ipsdem.engine.neighbors.build_pairs` with no skin), whose kernel the run loads
-    anyway."""
+    anyway.  The search is its own, beside the run's first neighbour build, so that
+    ``ipsdem check``, which builds no state, makes the same check; it costs about as much
+    as ten time steps (5 ms for the dense 4,500-sphere packing, 50 ms for 40,500 spheres,
+    at one thread; 2026-12-21)."""
     from ipsdem.engine.neighbors import build_pairs
 
     pts = np.array(x, dtype=float)
