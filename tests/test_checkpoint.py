@@ -23,7 +23,9 @@ from ipsdem.io.results import ResultsError
 from ipsdem.model.config import ConfigError, loads_config
 from ipsdem.runs.simulation import Simulation, resume
 
-RUN = """
+from conftest import checkpoint_sample, creep_phase, hold_phase
+
+LATTICE_LOADED = """
 [sample]
 source = "lattice"
 nx = 4
@@ -32,24 +34,25 @@ nz = 6
 radius = 1.0
 [domain]
 lateral = "periodic"
-[pressure_solution]
-z = 1e-11
-scaling = "adaptive"
 [[phase]]
 kind = "load"
 stress = 1e6
 damping = 0.1
-until = {{ settled = 1e-6, steps = 50000 }}
-[[phase]]
-kind = "hold"
-stress = 1e6
-pressure_solution = true
-until = {{ steps = {steps} }}
-[output]
-sample_every = 100
-snapshot_every = 10000
-checkpoint_every = 5000
+until = { settled = 1e-6, steps = 50000 }
 """
+
+
+def run_config(steps: int) -> str:
+    """The lattice loaded to 1 MPa, then ``steps`` steps of creep at adaptive Z; samples
+    every 100 steps, snapshots every 10,000, checkpoints every 5,000."""
+    return (LATTICE_LOADED + creep_phase(steps, z=1e-11, scaling="adaptive")
+            + "[output]\nsample_every = 100\nsnapshot_every = 10000\ncheckpoint_every = 5000\n")
+
+
+def creep(steps: int) -> str:
+    """``steps`` steps of creep at Z = 1e-10, sampled every 10 steps (after
+    ``LATTICE_LOADED``, or from a checkpoint)."""
+    return creep_phase(steps, z=1e-10) + "[output]\nsample_every = 10\n"
 
 
 def assert_same_results(a_path, b_path):
@@ -88,8 +91,8 @@ def wait_for_checkpoint(path, proc, phase=1, timeout=240):
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     d = tmp_path_factory.mktemp("ref")
-    (d / "run.toml").write_text(RUN.format(steps=120000))
-    Simulation(loads_config(RUN.format(steps=120000))).run(d / "ref.h5", progress=False)
+    (d / "run.toml").write_text(run_config(120000))
+    Simulation(loads_config(run_config(120000))).run(d / "ref.h5", progress=False)
     return d
 
 
@@ -119,7 +122,7 @@ def test_a_crash_before_any_timed_checkpoint_resumes_from_the_built_sample(
     """The checkpoint written as the run starts: a crash in the first phase, before any
     other checkpoint, resumes to the same results as a run that never stopped."""
     out = tmp_path / "crashed.h5"
-    cfg = loads_config(RUN.format(steps=120000).replace("checkpoint_every = 5000", ""))
+    cfg = loads_config(run_config(120000).replace("checkpoint_every = 5000", ""))
 
     def crash(self, k, progress):
         raise RuntimeError("the machine went down")
@@ -170,7 +173,7 @@ def test_a_checkpoint_holds_the_datasets_and_attributes_of_earlier_versions(tmp_
     split by role (the pair pass's scratch is not saved), and reading it back gives each
     role its own arrays."""
     out = tmp_path / "r.h5"
-    sim = Simulation(loads_config(RUN.format(steps=200)))
+    sim = Simulation(loads_config(run_config(200)))
     sim.run(out, progress=False)
     names = sorted(
         "box col_pair col_ptr disp f guard hd hs ids info inv_i inv_m m odisp opi opj osel pF "
@@ -198,7 +201,7 @@ def test_a_checkpoint_of_0_7_1_without_plates_resumes_to_the_same_results(
     with no sphere glued, to the results of a run that never stopped: the full-size runs
     of the reproduction continue across the shear cell's addition."""
     out = tmp_path / "old.h5"
-    cfg = loads_config(RUN.format(steps=120000))
+    cfg = loads_config(run_config(120000))
 
     def crash(self, k, progress):
         if k == 1:
@@ -224,7 +227,7 @@ def test_a_checkpoint_of_0_7_1_without_plates_resumes_to_the_same_results(
 
 def test_resume_refuses_complete_missing_corrupt_and_foreign(tmp_path):
     out = tmp_path / "r.h5"
-    Simulation(loads_config(RUN.format(steps=1000))).run(out, progress=False)
+    Simulation(loads_config(run_config(1000))).run(out, progress=False)
     with pytest.raises(ConfigError, match="already complete"):
         resume(out)
     with pytest.raises(ResultsError, match="no checkpoint"):
@@ -236,7 +239,7 @@ def test_resume_refuses_complete_missing_corrupt_and_foreign(tmp_path):
         resume(out)
     # another version's state still serves as the sample of a new run
     start = read_checkpoint(ck, resume=False).state
-    follow = RUN.format(steps=10).replace(
+    follow = run_config(10).replace(
         '[sample]\nsource = "lattice"\nnx = 4\nny = 4\nnz = 6\nradius = 1.0',
         f'[sample]\nsource = "checkpoint"\npath = "{out}"')
     sim = Simulation(loads_config(follow))
@@ -273,7 +276,7 @@ def test_resume_refuses_complete_missing_corrupt_and_foreign(tmp_path):
 
 def test_run_does_not_overwrite_results(tmp_path):
     cfg = tmp_path / "c.toml"
-    cfg.write_text(RUN.format(steps=100))
+    cfg.write_text(run_config(100))
     out = tmp_path / "r.h5"
     out.write_text("precious")
     result = CliRunner().invoke(main, ["run", str(cfg), "-o", str(out), "-q"])
@@ -284,7 +287,7 @@ def test_run_does_not_overwrite_results(tmp_path):
 
 
 def test_failed_checkpoint_write_keeps_the_previous_one(tmp_path, monkeypatch):
-    sim = Simulation(loads_config(RUN.format(steps=100)))
+    sim = Simulation(loads_config(run_config(100)))
     path = tmp_path / "c.checkpoint.h5"
     write_checkpoint(path, sim.state, {"n": 1}, "config", {}, {})
     before = path.read_bytes()
@@ -302,14 +305,11 @@ def test_failed_checkpoint_write_keeps_the_previous_one(tmp_path, monkeypatch):
 
 def blow_up_config() -> str:
     """A run whose top plane drives into the spheres far too fast: it blows up."""
-    return RUN.format(steps=10).replace("""[[phase]]
-kind = "hold"
-stress = 1e6
-pressure_solution = true
-until = { steps = 10 }""", """[[phase]]
+    return run_config(10).replace(creep_phase(10), """[[phase]]
 kind = "move"
 velocity = -2000.0
-until = { steps = 5000 }""")
+until = { steps = 5000 }
+""")
 
 
 def test_blow_up_names_step_particle_and_cause_and_keeps_checkpoint(tmp_path):
@@ -329,29 +329,16 @@ def test_blow_up_names_step_particle_and_cause_and_keeps_checkpoint(tmp_path):
 
 def test_same_seed_same_results(tmp_path):
     for name in ("a", "b"):
-        Simulation(loads_config(RUN.format(steps=3000))).run(tmp_path / f"{name}.h5",
-                                                             progress=False)
+        Simulation(loads_config(run_config(3000))).run(tmp_path / f"{name}.h5", progress=False)
     assert_same_results(tmp_path / "a.h5", tmp_path / "b.h5")
 
 
 def test_start_from_checkpoint_of_another_run(tmp_path):
     """``source = "checkpoint"``: a new run continues from a saved sample, new phases."""
     first = tmp_path / "made.h5"
-    Simulation(loads_config(RUN.format(steps=100))).run(first, progress=False)
+    Simulation(loads_config(run_config(100))).run(first, progress=False)
     made = read_checkpoint(checkpoint_path(first)).state
-    text = f"""
-[sample]
-source = "checkpoint"
-path = "{first}"
-[domain]
-lateral = "periodic"
-[material]
-friction = 0.1
-[[phase]]
-kind = "hold"
-stress = 1e6
-until = {{ steps = 500 }}
-"""
+    text = checkpoint_sample(first) + "[material]\nfriction = 0.1\n" + hold_phase(500)
     sim = Simulation(loads_config(text))
     # positions, history and the boundaries (the periodic box, the planes) carry over
     assert np.array_equal(sim.state.particles.x, made.particles.x) and np.array_equal(
@@ -368,44 +355,15 @@ until = {{ steps = 500 }}
         Simulation(loads_config(text))
 
 
-LATTICE_LOADED = """
-[sample]
-source = "lattice"
-nx = 4
-ny = 4
-nz = 6
-radius = 1.0
-[domain]
-lateral = "periodic"
-[[phase]]
-kind = "load"
-stress = 1e6
-damping = 0.1
-until = { settled = 1e-6, steps = 50000 }
-"""
-CREEP = """
-[pressure_solution]
-z = 1e-10
-[[phase]]
-kind = "hold"
-stress = 1e6
-pressure_solution = true
-until = {{ steps = {steps} }}
-[output]
-sample_every = 10
-"""
-
-
 def test_a_run_from_a_creeping_state_keeps_the_top_planes_motion(tmp_path):
     """Starting from a saved state in creep, the top plane moves on with the servo's
     feed-forward, as the spheres keep their velocities: the wall stress right after the
     start stays within what the uninterrupted creep shows (stopping the plane there
     unloads the sample by some 12 %)."""
     for name, steps in (("ref", 6000), ("a", 3000)):
-        Simulation(loads_config(LATTICE_LOADED + CREEP.format(steps=steps))).run(
+        Simulation(loads_config(LATTICE_LOADED + creep(steps))).run(
             tmp_path / f"{name}.h5", progress=False)
-    text = (f'[sample]\nsource = "checkpoint"\npath = "{tmp_path / "a.h5"}"\n'
-            '[domain]\nlateral = "periodic"\n' + CREEP.format(steps=3000))
+    text = checkpoint_sample(tmp_path / "a.h5") + creep(3000)
     first = {}
     for stop in (False, True):
         sim = Simulation(loads_config(text))
@@ -425,7 +383,7 @@ def _finished(tmp_path, name="done.h5"):
     """A finished run (snapshots at 10,000 steps and each phase's end) and a copy of its
     results file as it was written."""
     out = tmp_path / name
-    Simulation(loads_config(RUN.format(steps=12000))).run(out, progress=False)
+    Simulation(loads_config(run_config(12000))).run(out, progress=False)
     original = tmp_path / ("original-" + name)
     original.write_bytes(out.read_bytes())
     return out, ipsdem.read_results(original)
@@ -512,7 +470,7 @@ def test_resume_refuses_a_file_that_is_not_a_results_file_and_leaves_it(tmp_path
     it), another program's HDF5 file, a checkpoint: each is named for what it is, not as
     a run without a checkpoint, and none is replaced."""
     config = tmp_path / "run.toml"
-    config.write_text(RUN.format(steps=100))
+    config.write_text(run_config(100))
     ran = CliRunner().invoke(main, ["run", str(config), "-q"])  # writes run.h5 beside it
     assert ran.exit_code == 0, ran.output
     assert checkpoint_path(config).exists()  # run.checkpoint.h5: what run.toml maps to

@@ -15,7 +15,7 @@ from ipsdem.model.config import loads_config
 from ipsdem.runs.simulation import Simulation
 from ipsdem.samples.sources import read_lammps_data
 
-from conftest import lattice_config
+from conftest import checkpoint_sample, creep_phase, hold_phase, lattice_config
 
 
 # ---------------------------------------------------------------- helpers
@@ -56,17 +56,9 @@ def read_pvd(path):
 @pytest.fixture(scope="module")
 def run_results(tmp_path_factory):
     """A 3 x 3 x 4 lattice loaded to 1 MPa, then creeping by pressure solution; 7 snapshots."""
-    text = lattice_config(nx=3, ny=3, nz=4, extra_phases="""
-[[phase]]
-name = "creep"
-kind = "hold"
-stress = 1e6
-pressure_solution = true
-until = { steps = 3000 }
-[pressure_solution]
-law = "diffusion"
-z = 1e-11
-""", output="[output]\nsample_every = 500\nsnapshot_every = 1000")
+    text = lattice_config(nx=3, ny=3, nz=4, extra_phases=creep_phase(
+        3000, name="creep", law="diffusion", z=1e-11),
+        output="[output]\nsample_every = 500\nsnapshot_every = 1000")
     path = tmp_path_factory.mktemp("run") / "r.h5"
     Simulation(loads_config(text)).run(path, progress=False)
     res = read_results(path)
@@ -338,21 +330,8 @@ def test_snapshot_box_is_the_state_box_and_a_run_from_a_checkpoint_exports_with_
     from ipsdem.plotting import run_plot
 
     first, _ = run_results
-    text = f"""
-[sample]
-source = "checkpoint"
-path = "{first}"
-[domain]
-lateral = "periodic"
-[[phase]]
-name = "hold"
-kind = "hold"
-stress = 1e6
-until = {{ steps = 400 }}
-[output]
-sample_every = 100
-snapshot_every = 200
-"""
+    text = (checkpoint_sample(first) + hold_phase(400, name="hold")
+            + "[output]\nsample_every = 100\nsnapshot_every = 200\n")
     seen = []
     original = Simulation.snapshot
 

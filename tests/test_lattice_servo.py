@@ -9,21 +9,13 @@ from ipsdem.model.config import loads_config
 from ipsdem.runs import observables as obs
 from ipsdem.runs.simulation import Simulation
 
-from conftest import lattice_config
-
-HOLD = """
-[[phase]]
-name = "hold"
-kind = "hold"
-stress = {stress}
-until = {{ steps = 4000 }}
-"""
+from conftest import hold_phase, lattice_config
 
 
 @pytest.mark.parametrize("radius,stress", [(1.0, 1e6), (0.5, 1e5)])
 def test_servo_holds_stress_and_lattice_carries_4_sigma_r2(tmp_path, radius, stress):
     text = lattice_config(nx=4, ny=4, nz=6, radius=radius, stress=stress,
-                          extra_phases=HOLD.format(stress=stress),
+                          extra_phases=hold_phase(4000, stress=stress, name="hold"),
                           output="[output]\nsample_every = 50")
     sim = Simulation(loads_config(text))
     sim.run(tmp_path / "r.h5", progress=False)
@@ -88,7 +80,7 @@ until = { time = 0.5 }
 def test_cylinder_lattice_is_loaded_to_target():
     text = lattice_config(nx=3, ny=3, nz=5, stress=1.08e6,
                           lateral='lateral = "cylinder"\nradius = 4.0',
-                          extra_phases=HOLD.format(stress=1.08e6))
+                          extra_phases=hold_phase(4000, stress=1.08e6, name="hold"))
     sim = Simulation(loads_config(text))
     sim.run(progress=False)
     st = sim.state

@@ -33,7 +33,7 @@ from ipsdem.model.parameters import (
 )
 from ipsdem.runs.simulation import Simulation, prepare
 
-from conftest import lattice_config
+from conftest import creep_phase, lattice_config
 
 
 def full_model(**ps) -> Model:
@@ -123,18 +123,8 @@ kind = "cycle"
 stress = 1e5
 shear_stiffness = 4e9
 until = { steps = 10 }
-[[phase]]
-kind = "hold"
-stress = 1e6
-pressure_solution = true
-until = { steps = 10 }
-[pressure_solution]
-law = "diffusion"
-[pressure_solution.real]
-radius = 1e-4
-material = "halite"
-temperature = 313.15
-"""
+""" + creep_phase(10, law="diffusion",
+                  real={"radius": 1e-4, "material": "halite", "temperature": 313.15})
 
 
 def _model(text: str):

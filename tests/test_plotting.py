@@ -18,7 +18,7 @@ from ipsdem.plotting import make_figures, plot_run
 from ipsdem.plotting.run_plot import plot_command, slice_circles
 from ipsdem.runs.simulation import Simulation
 
-from conftest import lattice_config
+from conftest import creep_phase, lattice_config
 
 COLUMNS = TIMESERIES + ("time_star", "axial_strain_rate_star", "z_model")
 REAL_COLUMNS = COLUMNS + ("time_real", "axial_strain_rate_real")
@@ -435,16 +435,8 @@ def test_slice_circles_cut_radius_and_periodic_image():
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-    text = lattice_config(nx=3, ny=3, nz=3, extra_phases="""
-[[phase]]
-name = "creep"
-kind = "hold"
-stress = 1e6
-pressure_solution = true
-until = { steps = 400 }
-[pressure_solution]
-z = 1e-11
-""", output="[output]\nsample_every = 20\nsnapshot_every = 200")
+    text = lattice_config(nx=3, ny=3, nz=3, extra_phases=creep_phase(400, name="creep", z=1e-11),
+                          output="[output]\nsample_every = 20\nsnapshot_every = 200")
     path = tmp_path_factory.mktemp("tiny") / "tiny.h5"
     Simulation(loads_config(text)).run(path, progress=False)
     return path

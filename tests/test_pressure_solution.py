@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+import tomli_w
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
@@ -24,16 +25,29 @@ from ipsdem.model.config import ConfigError, load_config, loads_config
 from ipsdem.model.kinetics import HALITE, z_from_material
 from ipsdem.runs.simulation import Simulation
 
-from conftest import lattice_config
+from conftest import creep_phase, hold_phase, lattice_config, write_spheres
 
 K = 2.65e9
 RHO = 2100.0
 C_D = 2 * math.pi
 
 
-def write_spheres(path, x, r):
-    path.write_text("x,y,z,r\n" + "".join(
-        f"{a!r},{b!r},{c!r},{d!r}\n" for (a, b, c), d in zip(np.asarray(x).tolist(), r)))
+def run_spheres(tmp_path, x, r, size, t_end, *, pressure_solution, output, **phase):
+    """Spheres ``x``, ``r`` of a file in a periodic box ``size`` wide between planes at 0
+    and 100, under one ``fixed`` phase with pressure solution on (and the ``phase`` keys)
+    until the time ``t_end``: the simulation and its results."""
+    write_spheres(tmp_path / "s.csv", x, r)
+    (tmp_path / "c.toml").write_text(tomli_w.dumps({
+        "sample": {"source": "file", "path": "s.csv"},
+        "domain": {"lateral": "periodic", "size": list(size), "bottom": 0.0, "top": 100.0},
+        "pressure_solution": pressure_solution,
+        "phase": [{"kind": "fixed", "pressure_solution": True, "until": {"time": t_end}}
+                  | phase],
+        "output": output,
+    }))
+    sim = Simulation(load_config(tmp_path / "c.toml"))
+    sim.run(tmp_path / "r.h5", progress=False)
+    return sim, read_results(tmp_path / "r.h5")
 
 
 # ---------------------------------------------------------------- two spheres, constant force
@@ -55,7 +69,6 @@ def test_two_spheres_constant_force_follow_exact_overlap(tmp_path, r1, r2, updat
     hw = (m1 + m2) * g / K  # the wall contact carries both spheres (elastic only)
     z1 = r1 - hw
     x = [[5.0, 5.0, z1], [5.0, 5.0, z1 + r1 + r2 - h0]]
-    write_spheres(tmp_path / "s.csv", x, [r1, r2])
 
     def area(h):
         return math.pi * lens_radius_sq(r1 + r2 - h, r1, r2)
@@ -63,31 +76,9 @@ def test_two_spheres_constant_force_follow_exact_overlap(tmp_path, r1, r2, updat
     # when the area has grown tenfold
     h_end = brentq(lambda h: area(h) - 10 * area(h0), h0, 0.5 * r2)
     t_end = quad(lambda h: area(h) ** 2, h0, h_end, epsabs=0, epsrel=1e-12)[0] / (C_D * z * f)
-    (tmp_path / "c.toml").write_text(f"""
-[sample]
-source = "file"
-path = "s.csv"
-[domain]
-lateral = "periodic"
-size = [10.0, 10.0]
-bottom = 0.0
-top = 100.0
-[pressure_solution]
-law = "diffusion"
-z = {z}
-update = "{update}"
-[[phase]]
-kind = "fixed"
-gravity = {g!r}
-pressure_solution = true
-until = {{ time = {t_end!r} }}
-[output]
-sample_every = 1000
-snapshot_every = 20000
-""")
-    sim = Simulation(load_config(tmp_path / "c.toml"))
-    sim.run(tmp_path / "r.h5", progress=False)
-    res = read_results(tmp_path / "r.h5")
+    _, res = run_spheres(tmp_path, x, [r1, r2], (10.0, 10.0), t_end, gravity=g,
+                         pressure_solution={"law": "diffusion", "z": z, "update": update},
+                         output={"sample_every": 1000, "snapshot_every": 20000})
     times, overlaps = [], []
     for snap in res.snapshots:
         if len(snap["overlap"]):
@@ -113,34 +104,13 @@ def test_fixed_overlap_force_relaxes_exponentially(tmp_path, update):
     h = 0.01
     pitch = 2.0 - h
     x = [[(k + 0.5) * pitch, 3.0, 50.0] for k in range(3)]
-    write_spheres(tmp_path / "s.csv", x, [1.0, 1.0, 1.0])
     area = math.pi * (h - h * h / 4)
     z = 4.9e-14
     lam = C_D * z * K / area**2
     t_end = 3.0 / lam
-    (tmp_path / "c.toml").write_text(f"""
-[sample]
-source = "file"
-path = "s.csv"
-[domain]
-lateral = "periodic"
-size = [{3 * pitch!r}, 6.0]
-bottom = 0.0
-top = 100.0
-[pressure_solution]
-z = {z}
-update = "{update}"
-[[phase]]
-kind = "fixed"
-pressure_solution = true
-until = {{ time = {t_end!r} }}
-[output]
-sample_every = 500
-snapshot_every = 2000
-""")
-    sim = Simulation(load_config(tmp_path / "c.toml"))
-    sim.run(tmp_path / "r.h5", progress=False)
-    res = read_results(tmp_path / "r.h5")
+    sim, res = run_spheres(tmp_path, x, [1.0, 1.0, 1.0], (3 * pitch, 6.0), t_end,
+                           pressure_solution={"z": z, "update": update},
+                           output={"sample_every": 500, "snapshot_every": 2000})
     f0 = K * h
     n = 0
     for snap in res.snapshots:
@@ -243,21 +213,12 @@ def test_forming_contact_implicit_update_converges_where_explicit_opens_a_gap():
 def lattice_creep(tmp_path, *, radius=1.0, stress=1e6, nz=5, strain=0.21, law="diffusion",
                   z=1e-11, scaling="fixed", target=5e-4, prefactor=None):
     """Creep of a 3 x 3 x nz lattice; returns lattice strain e, rate de/dt, rate*, stress."""
-    pre = f"prefactor = {prefactor}" if prefactor else ""
-    text = lattice_config(nx=3, ny=3, nz=nz, radius=radius, stress=stress, extra_phases=f"""
-[[phase]]
-name = "creep"
-kind = "hold"
-stress = {stress}
-pressure_solution = true
-until = {{ strain = {strain}, steps = 3000000 }}
-[pressure_solution]
-law = "{law}"
-z = {z}
-{pre}
-scaling = "{scaling}"
-adaptive = {{ inertial_number = {target} }}
-""", output="[output]\nsample_every = 100")
+    pre = {"prefactor": prefactor} if prefactor else {}
+    creep = creep_phase(f"{{ strain = {strain}, steps = 3000000 }}", stress=stress,
+                        name="creep", law=law, z=z, scaling=scaling,
+                        adaptive={"inertial_number": target}, **pre)
+    text = lattice_config(nx=3, ny=3, nz=nz, radius=radius, stress=stress, extra_phases=creep,
+                          output="[output]\nsample_every = 100")
     sim = Simulation(loads_config(text))
     sim.run(tmp_path / f"creep-{radius}-{stress}-{law}-{scaling}.h5", progress=False)
     res = read_results(tmp_path / f"creep-{radius}-{stress}-{law}-{scaling}.h5")
@@ -369,19 +330,10 @@ def test_halite_z_at_40_celsius():
 
 def test_real_units_follow_from_the_scaling(tmp_path):
     """Results carry t*, rate* and real time and rate; their ratios are the scaling rules."""
-    text = lattice_config(nx=3, ny=3, nz=3, extra_phases="""
-[[phase]]
-kind = "hold"
-stress = 1.08e6
-pressure_solution = true
-until = { steps = 3000 }
-[pressure_solution]
-z = 1e-13
-[pressure_solution.real]
-radius = 31.5e-6
-material = "halite"
-temperature = 313.15
-""", stress=1.08e6, output="[output]\nsample_every = 100")
+    text = lattice_config(nx=3, ny=3, nz=3, extra_phases=creep_phase(
+        3000, stress=1.08e6, z=1e-13,
+        real={"radius": 31.5e-6, "material": "halite", "temperature": 313.15}),
+        stress=1.08e6, output="[output]\nsample_every = 100")
     sim = Simulation(loads_config(text))
     sim.run(tmp_path / "r.h5", progress=False)
     res = read_results(tmp_path / "r.h5")
@@ -405,17 +357,8 @@ temperature = 313.15
 
 
 def test_z_from_real_material_when_model_z_is_absent():
-    text = lattice_config(nx=3, ny=3, nz=3, extra_phases="""
-[[phase]]
-kind = "hold"
-stress = 1e6
-pressure_solution = true
-until = { steps = 10 }
-[pressure_solution.real]
-radius = 1e-4
-material = "halite"
-temperature = 313.15
-""")
+    text = lattice_config(nx=3, ny=3, nz=3, extra_phases=creep_phase(
+        10, real={"radius": 1e-4, "material": "halite", "temperature": 313.15}))
     sim = Simulation(loads_config(text))
     sim.run(progress=False)
     assert sim.state.par[P.PS_Z] == pytest.approx(z_from_material("halite", 313.15) / 1e-12)
@@ -442,13 +385,7 @@ def test_update_is_implicit_unless_given():
 
 def test_pressure_solution_config_errors():
     with pytest.raises(ConfigError, match="pressure solution on"):
-        loads_config(lattice_config(extra_phases="""
-[[phase]]
-kind = "hold"
-stress = 1e6
-pressure_solution = true
-until = { steps = 10 }
-"""))
+        loads_config(lattice_config(extra_phases=creep_phase(10)))
     with pytest.raises(ConfigError, match="update"):
         loads_config(lattice_config(extra_phases='[pressure_solution]\nz = 1e-13\n'
                                                  'update = "euler"'))
@@ -461,14 +398,8 @@ until = { steps = 10 }
 
 def test_pressure_solution_is_off_in_dry_phases():
     """A dry phase leaves every dissolved overlap at zero."""
-    sim = Simulation(loads_config(lattice_config(nx=3, ny=3, nz=3, extra_phases="""
-[[phase]]
-kind = "hold"
-stress = 1e6
-until = { steps = 2000 }
-[pressure_solution]
-z = 1e-10
-""")))
+    sim = Simulation(loads_config(lattice_config(
+        nx=3, ny=3, nz=3, extra_phases=hold_phase(2000) + "[pressure_solution]\nz = 1e-10\n")))
     sim.run(progress=False)
     assert np.all(sim.state.lists.hd == 0.0) and sim.state.par[P.PS_LAW] == P.PS_OFF
 
@@ -476,16 +407,8 @@ z = 1e-10
 def test_wall_pressure_solution_switch(tmp_path):
     """With walls = true the sphere-wall contacts dissolve too; by default they do not."""
     for walls in (False, True):
-        sim = Simulation(loads_config(lattice_config(nx=3, ny=3, nz=3, extra_phases=f"""
-[[phase]]
-kind = "hold"
-stress = 1e6
-pressure_solution = true
-until = {{ steps = 2000 }}
-[pressure_solution]
-z = 1e-11
-walls = {str(walls).lower()}
-""")))
+        sim = Simulation(loads_config(lattice_config(
+            nx=3, ny=3, nz=3, extra_phases=creep_phase(2000, z=1e-11, walls=walls))))
         sim.run(progress=False)
         assert np.any(sim.state.lists.hd > 0)
         assert np.any(sim.state.particles.wd > 0) == walls
@@ -507,17 +430,9 @@ def test_analytical_model_inverts_and_scales():
 
 # ---------------------------------------------------------------- adaptive Z: the sample's rate
 def _adaptive_lattice(sample_rate: bool):
-    sim = Simulation(loads_config(lattice_config(nx=3, ny=3, nz=3, extra_phases=f"""
-[[phase]]
-kind = "hold"
-stress = 1e6
-pressure_solution = true
-until = {{ steps = 3000 }}
-[pressure_solution]
-z = 1e-12
-scaling = "adaptive"
-adaptive = {{ inertial_number = 1e-4, sample_rate = {str(sample_rate).lower()}, rate_window = 500 }}
-""")))
+    sim = Simulation(loads_config(lattice_config(nx=3, ny=3, nz=3, extra_phases=creep_phase(
+        3000, z=1e-12, scaling="adaptive",
+        adaptive={"inertial_number": 1e-4, "sample_rate": sample_rate, "rate_window": 500}))))
     sim.run(progress=False)
     return sim
 
@@ -584,15 +499,8 @@ adaptive = { sample_rate = true }
 def test_adaptive_z_without_a_start_value_is_chosen_from_the_loaded_state():
     """``scaling = "adaptive"`` with no ``z``: the first pressure-solution phase takes the
     bound of its loaded state (``adaptive_target``) and the kernels run at it."""
-    sim = Simulation(loads_config(lattice_config(nx=2, ny=2, nz=2, extra_phases="""
-[[phase]]
-kind = "hold"
-stress = 1e6
-pressure_solution = true
-until = { steps = 200 }
-[pressure_solution]
-scaling = "adaptive"
-""")))
+    sim = Simulation(loads_config(lattice_config(
+        nx=2, ny=2, nz=2, extra_phases=creep_phase(200, scaling="adaptive"))))
     sim.run(progress=False)
     assert sim.scaling.z > 0.0 and sim.scaling.time_star > 0.0
     assert sim.state.par[P.PS_Z] == sim.scaling.z and sim.state.par[P.PS_LAW] == P.PS_DIFFUSION
@@ -611,18 +519,9 @@ def test_growth_bound_reads_the_stiffness_of_the_phase():
     """``Z_growth = f min(A^2) / (C k dt)`` with the ``k`` the kernel uses: a creep phase
     that sets its own ``normal_stiffness`` (here 4x the material's) gets a bound 4x lower
     than the material's stiffness would give (derived from the bound in scaling.py)."""
-    sim = Simulation(loads_config(lattice_config(nx=3, ny=3, nz=3, extra_phases="""
-[[phase]]
-kind = "hold"
-stress = 1e6
-pressure_solution = true
-normal_stiffness = 1.06e10
-until = { steps = 200 }
-[pressure_solution]
-z = 1e-12
-scaling = "adaptive"
-adaptive = { inertial_number = 0.5, max_growth = 1e-3 }
-""")))
+    sim = Simulation(loads_config(lattice_config(nx=3, ny=3, nz=3, extra_phases=creep_phase(
+        200, more="normal_stiffness = 1.06e10", z=1e-12, scaling="adaptive",
+        adaptive={"inertial_number": 0.5, "max_growth": 1e-3}))))
     sim.run(progress=False)
     sc, st = sim.scaling, sim.state
     assert st.par[P.KN] == 1.06e10

@@ -11,19 +11,14 @@ from ipsdem.model.config import loads_config
 from ipsdem.model.validation import ConfigError
 from ipsdem.runs.simulation import Simulation
 
-from conftest import lattice_config
+from conftest import hold_phase, lattice_config
 
 
 @pytest.fixture
 def small_config(tmp_path):
     path = tmp_path / "small.toml"
-    path.write_text(lattice_config(nx=3, ny=3, nz=4, extra_phases="""
-[[phase]]
-name = "hold"
-kind = "hold"
-stress = 1e6
-until = { steps = 1000 }
-""", output="[output]\nsample_every = 100\nsnapshot_every = 500"))
+    path.write_text(lattice_config(nx=3, ny=3, nz=4, extra_phases=hold_phase(1000, name="hold"),
+                                   output="[output]\nsample_every = 100\nsnapshot_every = 500"))
     return path
 
 

@@ -26,15 +26,9 @@ from ipsdem.runs.sweep import (
     sweep_command,
 )
 
-from conftest import lattice_config
+from conftest import checkpoint_sample, hold_phase, lattice_config
 
-HOLD = """
-[[phase]]
-name = "hold"
-kind = "hold"
-stress = 1e6
-until = { steps = 300 }
-"""
+HOLD = hold_phase(300, name="hold")
 MOVE = """
 [[phase]]
 name = "move"
@@ -181,18 +175,9 @@ def test_failed_case_is_reported_and_others_complete(scheduler, tmp_path):
     assert "failed" in table and "blow-up" in table and "1 failed" in table
 
 
-FROM_A = """
-[sample]
-source = "checkpoint"
-path = "{source}.h5"
-[domain]
-lateral = "periodic"
-[[phase]]
-name = "hold"
-kind = "hold"
-stress = 1e6
-until = {{ steps = 100 }}
-"""
+def from_case(source: str) -> str:
+    """A case that starts from the saved state of the case ``source`` and holds 100 steps."""
+    return checkpoint_sample(f"{source}.h5") + hold_phase(100, name="hold")
 
 
 def test_a_case_runs_after_the_case_it_starts_from_and_not_after_a_failed_one(scheduler,
@@ -201,10 +186,10 @@ def test_a_case_runs_after_the_case_it_starts_from_and_not_after_a_failed_one(sc
     without waiting for the unrelated cases); "c" depends on a case that blows up and is
     not run, with the reason."""
     cases = [("a", parse_config(tomllib.loads(tiny()), base_dir=tmp_path)),
-             ("b", parse_config(tomllib.loads(FROM_A.format(source="a")), base_dir=tmp_path)),
+             ("b", parse_config(tomllib.loads(from_case("a")), base_dir=tmp_path)),
              ("bad", parse_config(tomllib.loads(tiny(extra_phases=MOVE.replace(
                  "-0.01", "-2000.0"))), base_dir=tmp_path)),
-             ("c", parse_config(tomllib.loads(FROM_A.format(source="bad")),
+             ("c", parse_config(tomllib.loads(from_case("bad")),
                                 base_dir=tmp_path))]
     a, b, bad, c = run_sweep(cases, tmp_path, scheduler=scheduler, progress=False,
                              depends_on={"b": "a", "c": "bad"})
