@@ -11,7 +11,21 @@ from ipsdem.model.config import ConfigError, loads_config
 from ipsdem.runs.simulation import Simulation
 from ipsdem.samples.sources import lattice, read_csv, read_lammps_data
 
+from conftest import write_spheres
+
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "config.md"
+PERIODIC_10 = 'lateral = "periodic"\nsize = [10.0, 10.0]'
+
+
+def one_step(sample: str, domain: str) -> str:
+    """A configuration of the ``[sample]`` and ``[domain]`` lines given and one ``fixed``
+    step, as TOML text."""
+    return (f"[sample]\n{sample}\n[domain]\n{domain}\n"
+            '[[phase]]\nkind = "fixed"\nuntil = { steps = 1 }\n')
+
+
+def file_sample(path) -> str:
+    return f'source = "file"\npath = "{path}"'
 
 
 def test_lattice_geometry():
@@ -49,8 +63,7 @@ def test_csv_and_lammps_files_give_the_same_spheres(tmp_path, rng):
 def test_file_sample_runs_in_a_cylinder(tmp_path):
     x, r = lattice(3, 3, 3, 1.0)
     x[:, :2] -= 3.0
-    (tmp_path / "s.csv").write_text("x,y,z,r\n" + "".join(
-        f"{a},{b},{c},{d}\n" for (a, b, c), d in zip(x, r)))
+    write_spheres(tmp_path / "s.csv", x, r)
     (tmp_path / "c.toml").write_text("""
 [sample]
 source = "file"
@@ -79,17 +92,7 @@ def test_missing_columns_and_files_are_clear(tmp_path):
     bad.write_text("x,y,z,r\n1,2,3,4\n1,2,three,4\n")
     with pytest.raises(ConfigError, match="line 3"):
         read_csv(bad)
-    cfg = loads_config("""
-[sample]
-source = "file"
-path = "nowhere.csv"
-[domain]
-lateral = "periodic"
-size = [10.0, 10.0]
-[[phase]]
-kind = "fixed"
-until = { steps = 1 }
-""")
+    cfg = loads_config(one_step(file_sample("nowhere.csv"), PERIODIC_10))
     with pytest.raises(ConfigError, match="does not exist"):
         Simulation(cfg)
 
@@ -105,18 +108,8 @@ def test_overlapping_input_spheres_are_named_before_the_first_step(tmp_path, lat
     rows += ["2,5,1,1", "2,6.9,1,1"]  # overlap 0.1: within the limit
     path = tmp_path / "s.csv"
     path.write_text("\n".join(rows) + "\n")
-    domain = ('lateral = "periodic"\nsize = [10.0, 10.0]' if lateral == "periodic" else
-              'lateral = "cylinder"\nradius = 20.0')
-    text = f"""
-[sample]
-source = "file"
-path = "{path}"
-[domain]
-{domain}
-[[phase]]
-kind = "fixed"
-until = {{ steps = 1 }}
-"""
+    domain = PERIODIC_10 if lateral == "periodic" else 'lateral = "cylinder"\nradius = 20.0'
+    text = one_step(file_sample(path), domain)
     with pytest.raises(ConfigError) as info:
         Simulation(loads_config(text))
     msg = str(info.value)
@@ -128,39 +121,15 @@ until = {{ steps = 1 }}
 
 
 def test_sphere_outside_cylinder_is_rejected():
-    cfg = loads_config("""
-[sample]
-source = "lattice"
-nx = 4
-ny = 4
-nz = 1
-radius = 1.0
-[domain]
-lateral = "cylinder"
-radius = 4.0
-[[phase]]
-kind = "fixed"
-until = { steps = 1 }
-""")
+    cfg = loads_config(one_step('source = "lattice"\nnx = 4\nny = 4\nnz = 1\nradius = 1.0',
+                                'lateral = "cylinder"\nradius = 4.0'))
     with pytest.raises(ConfigError, match="domain.radius"):
         Simulation(cfg)
 
 
 def test_small_periodic_box_is_rejected():
-    cfg = loads_config("""
-[sample]
-source = "lattice"
-nx = 1
-ny = 1
-nz = 2
-radius = 1.0
-[domain]
-lateral = "periodic"
-size = [3.0, 3.0]
-[[phase]]
-kind = "fixed"
-until = { steps = 1 }
-""")
+    cfg = loads_config(one_step('source = "lattice"\nnx = 1\nny = 1\nnz = 2\nradius = 1.0',
+                                'lateral = "periodic"\nsize = [3.0, 3.0]'))
     with pytest.raises(ConfigError, match="domain.size"):
         Simulation(cfg)
 
@@ -177,17 +146,7 @@ def test_a_file_sphere_outside_the_periodic_box_is_named_before_the_first_step(t
     sphere and its position.  Within its radius of the box a centre is the image of a
     sphere that straddles the boundary, and is wrapped."""
     path = tmp_path / "s.csv"
-    text = """
-[sample]
-source = "file"
-path = "{path}"
-[domain]
-lateral = "periodic"
-size = [6.0, 6.0]
-[[phase]]
-kind = "fixed"
-until = {{ steps = 1 }}
-""".format(path=path)
+    text = one_step(file_sample(path), 'lateral = "periodic"\nsize = [6.0, 6.0]')
     path.write_text("x,y,z,r\n1,1,1,1\n50,2,1,1\n3,-1.5,4,1\n3,3,7,1\n")
     with pytest.raises(ConfigError) as info:
         Simulation(loads_config(text))
