@@ -13,6 +13,8 @@ from ipsdem.engine import params as P
 from ipsdem.engine.neighbors import brute_force_pairs, build_pairs, canonical_keys, carry_history
 from ipsdem.model.parameters import Boundary, pack_box
 
+from test_engine_physics import make_box, make_par
+
 SETTINGS = settings(max_examples=50, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
 
@@ -117,10 +119,9 @@ def cylinder_configs(draw):
     return x, r, box, skin
 
 
-@SETTINGS
-@given(periodic_configs())
-def test_periodic_pairs_match_brute_force(cfg):
-    x, r, box, skin = cfg
+def check_against_brute_force(x, r, box, skin):
+    """The cell list holds exactly the pairs of the brute-force search, each once, in the
+    list's structure (:func:`check_structure`)."""
     lst = build_pairs(x, r, box, skin)
     pi, pj = lst[:2]
     bi, bj = brute_force_pairs(x, r, box, skin)
@@ -130,15 +131,15 @@ def test_periodic_pairs_match_brute_force(cfg):
 
 
 @SETTINGS
+@given(periodic_configs())
+def test_periodic_pairs_match_brute_force(cfg):
+    check_against_brute_force(*cfg)
+
+
+@SETTINGS
 @given(cylinder_configs())
 def test_cylinder_pairs_match_brute_force(cfg):
-    x, r, box, skin = cfg
-    lst = build_pairs(x, r, box, skin)
-    pi, pj = lst[:2]
-    bi, bj = brute_force_pairs(x, r, box, skin)
-    assert unordered(pi, pj) == pair_set(bi, bj)
-    assert len(pi) == len(bi)
-    check_structure(len(r), box, skin, r, *lst)
+    check_against_brute_force(*cfg)
 
 
 def test_brute_force_reference_is_minimum_image():
@@ -233,33 +234,10 @@ def test_state_rebuild_carries_history_by_key(sort, monkeypatch):
     if sort:  # re-sort the particles in cell order at every rebuild
         monkeypatch.setattr(stepping, "SORT_MIN_PARTICLES", 0)
 
-    from ipsdem.model.parameters import (
-        Boundary,
-        ContactLaw,
-        ContactPoint,
-        Guards,
-        Integration,
-        Law,
-        Model,
-        PressureSolution,
-        TangentialRotation,
-        Update,
-        WallLaw,
-        pack,
-        pack_box,
-    )
-
-    # frictionless linear springs, one list, no pressure solution; the state is built and
-    # its lists rebuilt, no step taken (so neither the guards nor the time step act)
-    par = pack(Model(
-        contact=ContactLaw(kn=1e6, ks=1e6, friction=0.0, rotation=TangentialRotation.PROJECT,
-                           contact_point=ContactPoint.PLANE),
-        walls=WallLaw(stiffness=1e6, shear_stiffness=1e6, friction=0.0),
-        integration=Integration(dt=1e-4, skin=0.5, margin=0.0, gravity=0.0, damping=0.0),
-        guards=Guards(max_speed=1e3, max_overlap=0.0),
-        pressure_solution=PressureSolution(law=Law.OFF, z=None, c=0.0, walls=False,
-                                           update=Update.EXPLICIT)))
-    box = pack_box(Boundary.periodic(30.0, 30.0, -1e3), 1e3)
+    # frictionless linear springs, one list (skin 0.5), no pressure solution; the state is
+    # built and its lists rebuilt, no step taken (so neither the guards nor the time step act)
+    par = make_par(skin=0.5)
+    box = make_box(lx=30.0, ly=30.0)
     rng = np.random.default_rng(5)
     x = np.column_stack([rng.uniform(0, 30, 150), rng.uniform(0, 30, 150), rng.uniform(0, 6, 150)])
     stt = stepping.create(x, rng.uniform(1.0, 2.0, 150), 1000.0, par, box)
