@@ -178,6 +178,33 @@ class ShortRun(Case):
             shutil.rmtree(self.work, ignore_errors=True)
 
 
+class Command(Case):
+    """An ``ipsdem`` command line (``args``, split as a shell splits words) in a process of
+    its own, timed whole from its start to its exit as a user times it (``process_s``); its
+    exit status must be ``exit`` (default 0; an argument error exits 2)."""
+
+    metrics = (Metric("process_s", "s", "lower"),)
+
+    def setup(self):
+        import shlex
+
+        exe = Path(sys.executable).with_name("ipsdem")
+        self.argv = [str(exe) if exe.exists() else "ipsdem",
+                     *shlex.split(self.params.get("args", "--help"))]
+        self.exit = int(self.params.get("exit", 0))
+
+    def once(self):
+        import subprocess
+
+        start = time.perf_counter()
+        done = subprocess.run(self.argv, capture_output=True)
+        seconds = time.perf_counter() - start
+        if done.returncode != self.exit:
+            raise RuntimeError(f"{' '.join(self.argv)} exited {done.returncode}, not "
+                               f"{self.exit}: {done.stderr.decode(errors='replace')[-300:]}")
+        return {"process_s": seconds}
+
+
 class Scaling(Case):
     """Time per particle-step (``scaling.time_size``) of a system of about ``size`` spheres
     (a periodic tiling of the reference packing, or below it a periodic crop loaded
@@ -392,7 +419,7 @@ class ShearCost(Case):
             shutil.rmtree(self.work, ignore_errors=True)
 
 
-KINDS = {"throughput": Throughput, "lammps": Lammps, "short_run": ShortRun,
+KINDS = {"throughput": Throughput, "lammps": Lammps, "short_run": ShortRun, "command": Command,
          "scaling": Scaling, "memory": Memory, "creep": Creep, "shear_cost": ShearCost}
 
 

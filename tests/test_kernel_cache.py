@@ -78,8 +78,8 @@ def test_the_digest_covers_the_kernel_sources_and_only_them(tmp_path):
 
 
 def test_the_package_kernels_use_the_stamped_locator_and_others_do_not():
-    """Installed on ``import ipsdem`` (twice is once); functions outside the package keep
-    numba's own locators."""
+    """Installed by ``ipsdem.engine.jit`` before the first kernel (twice is once);
+    functions outside the package keep numba's own locators."""
     from numba import njit
 
     assert kernel_cache.install() is True

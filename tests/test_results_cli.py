@@ -289,11 +289,12 @@ def test_commands_load_their_modules_on_first_use():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip() == "[]"
-    # nor does the listing of ``ipsdem --help``
+    # nor does the listing of ``ipsdem --help``, nor numba, h5py or pydantic (half a second)
     code = ("import sys; from ipsdem.cli import main\n"
             "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
             "print(sorted(set(sys.modules) & {'matplotlib', 'dask', 'ipsdem.runs.sweep', "
-            "'ipsdem.experiments.paper', 'ipsdem.experiments.report', 'scipy.signal'}))")
+            "'ipsdem.experiments.paper', 'ipsdem.experiments.report', 'scipy.signal', "
+            "'numba', 'h5py', 'pydantic'}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout
     assert out.strip().splitlines()[-1] == "[]"

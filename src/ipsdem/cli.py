@@ -10,10 +10,9 @@ from pathlib import Path
 import click
 
 from ipsdem import __version__
-from ipsdem.engine.stepping import BlowUpError
-from ipsdem.io.results import ResultsError
-from ipsdem.model.config import ConfigError, load_config, loads_config
 
+# Each command imports what it needs when it is called, so that ``ipsdem --help`` and the
+# argument errors import neither numba nor h5py nor pydantic (about 0.5 s together).
 EXAMPLES = ("compaction", "lattice", "cylinder", "gouge")
 #: commands whose modules are imported only when the command is called: ``plot``
 #: (matplotlib) and the others would add about a second to every start, ``ipsdem run`` too;
@@ -70,7 +69,10 @@ def example_text(name: str) -> str:
 
 def _guarded(work, output: Path):
     """Run ``work()``; turn the run's failures into clear messages and exit codes."""
+    from ipsdem.engine.stepping import BlowUpError
     from ipsdem.io.checkpoint import what_is_kept
+    from ipsdem.io.results import ResultsError
+    from ipsdem.model.config import ConfigError
     from ipsdem.runs.simulation import Interrupted
 
     try:
@@ -141,6 +143,8 @@ def run(config: Path, output: Path | None, quiet: bool, threads: int | None,
     A checkpoint (RESULTS.checkpoint.h5) is kept beside the results; Ctrl-C
     writes one and stops, and 'ipsdem resume RESULTS' continues the run.
     """
+    from ipsdem.model.config import ConfigError, load_config
+
     try:
         cfg = load_config(config)
     except ConfigError as err:
@@ -203,6 +207,8 @@ def demo(output: Path, quiet: bool) -> None:
     solution (the 'compaction' example, about a minute); prints the strain
     rate against porosity in model, dimensionless and real (halite) units.
     """
+    from ipsdem.model.config import loads_config
+
     _run(loads_config(example_text("compaction")), output, quiet)
     click.echo(rate_table(output))
 
@@ -227,7 +233,9 @@ def export(results: Path, vtk_dir: Path | None, lammps_file: Path | None,
            snapshots: tuple[int, ...]) -> None:
     """Export snapshots of RESULTS for ParaView (--vtk) or LAMMPS (--lammps)."""
     from ipsdem.io.lammps import export_lammps
+    from ipsdem.io.results import ResultsError
     from ipsdem.io.vtk import export_vtk
+    from ipsdem.model.config import ConfigError
 
     if vtk_dir is None and lammps_file is None:
         raise click.UsageError("give --vtk DIR and/or --lammps FILE")
@@ -249,6 +257,7 @@ def check(config: Path) -> None:
 
     Each phase is shown with the keys that apply to its kind, at their effective values.
     """
+    from ipsdem.model.config import ConfigError, load_config
     from ipsdem.runs.simulation import prepare
 
     try:

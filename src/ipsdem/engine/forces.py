@@ -27,8 +27,6 @@ exactly conserved; the contact area is the intersection circle's in both.
 
 import math
 
-from numba import njit
-
 from ipsdem.engine.contact import (
     dissolved_growth,
     lens_radius_sq_from_branch,
@@ -36,6 +34,7 @@ from ipsdem.engine.contact import (
     plane_radius_sq,
     tangential_spring,
 )
+from ipsdem.engine.jit import njit
 
 
 @njit(cache=True, inline="always")

@@ -12,7 +12,8 @@ of ``engine/contact/pressure_solution.py`` alone would not reach the pair loop.
 cache entry with numba's stamp and a digest of all the package's kernel sources
 (:func:`kernel_sources`), so that a change to any of them makes numba compile the kernels
 anew, once, and cache them again.  Functions outside the package are left to numba's
-own locators.  The package's ``__init__`` installs them before any kernel is defined.
+own locators.  :mod:`ipsdem.engine.jit`, where every kernel takes its decorator, installs
+them before any kernel is defined.
 (A list of locators set by ``NUMBA_CACHE_LOCATOR_CLASSES`` replaces numba's, and then
 these stamps do not apply.)
 """

@@ -43,8 +43,8 @@ change of summation order.
 import math
 
 import numpy as np
-from numba import njit, prange
 
+from ipsdem.engine.jit import njit, prange
 from ipsdem.engine.params import LATERAL, LATERAL_PERIODIC, LX, LY, RCYL
 from ipsdem.engine.space import minimum_image
 

@@ -2,7 +2,7 @@
 
 import math
 
-from numba import njit
+from ipsdem.engine.jit import njit
 
 from ipsdem.engine.params import AREA, LATERAL, LATERAL_PERIODIC, LX, LY, RCYL, ZBOT, ZTOP
 

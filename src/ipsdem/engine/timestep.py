@@ -32,10 +32,10 @@ import math
 import types
 
 import numpy as np
-from numba import njit, prange
 from numba.core.compiler import Compiler
 
 from ipsdem.engine.forces import local_damping, pair_force, wall_force
+from ipsdem.engine.jit import njit, prange
 from ipsdem.engine.neighbors import trigger_distance
 from ipsdem.engine.params import (
     AREA,

@@ -26,8 +26,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ipsdem.engine.jit import njit
 from ipsdem.engine.space import minimum_image
 
 # kernel status codes

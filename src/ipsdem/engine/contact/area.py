@@ -1,6 +1,6 @@
 """Contact area of two intersecting spheres, or of a sphere cut by a plane."""
 
-from numba import njit
+from ipsdem.engine.jit import njit
 
 
 @njit(cache=True, inline="always")

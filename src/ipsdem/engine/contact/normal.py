@@ -1,6 +1,6 @@
 """Normal contact force."""
 
-from numba import njit
+from ipsdem.engine.jit import njit
 
 
 @njit(cache=True, inline="always")

@@ -1,6 +1,6 @@
 """Rate laws for the growth of the dissolved overlap at a contact, and its growth over a step."""
 
-from numba import njit
+from ipsdem.engine.jit import njit
 
 from ipsdem.engine.params import PS_DIFFUSION, PS_INTERFACE
 

@@ -2,7 +2,7 @@
 
 import math
 
-from numba import njit
+from ipsdem.engine.jit import njit
 
 #: relative squared normal part of ``s`` below which projecting changes ``|s|`` by less
 #: than half an ulp (``1 - sqrt(1 - e)`` ~ ``e / 2`` < 2**-53 for ``e`` < 1e-16)
