@@ -11,6 +11,7 @@ packings and ipsdem's config.
 
 from __future__ import annotations
 
+import math
 import shutil
 import sys
 import tempfile
@@ -336,13 +337,13 @@ class ShearCost(Case):
     ``steps`` timed steps from the sheared state after ``warmup`` untimed ones.
     ``strain1_s`` projects the wall time to a shear strain of 1: ``H / (V dt)`` steps at
     the measured rate; the steps do not depend on the layer's size (``d sqrt(rho / P) /
-    (I dt)``), so the cost goes as ``N / I``."""
+    (I dt)``), so the cost goes as ``N / I``.  With ``strain`` the round shears the layer
+    that far instead, all its steps timed, and ``strain1_s`` is the measured wall time over
+    the strain the plate reached."""
 
     metrics = (Metric("strain1_s", "s", "lower"), RATE)
 
     def setup(self):
-        import math
-
         import numba
 
         from common import ipsdem_config, write_packing
@@ -378,7 +379,7 @@ class ShearCost(Case):
         rate = float(self.params.get("inertial", 1e-3)) / (d * math.sqrt(DENSITY / stress))
         self.velocity = rate * self.height
         st.box[P.VLOAD] = self.velocity
-        self.state, self.dt = st, float(st.par[P.DT])
+        self.state, self.dt, self.P = st, float(st.par[P.DT]), P
         self.glued = int((st.particles.plate != P.FREE).sum())
         self.last = {}
 
@@ -392,9 +393,12 @@ class ShearCost(Case):
         numba.set_num_threads(self.threads)
         try:
             stepping.advance(st, int(self.params.get("warmup", 50)))
+            x0 = float(st.box[self.P.XTOP])
             t0 = time.perf_counter()
             stepping.advance(st, steps)
-            return time.perf_counter() - t0
+            seconds = time.perf_counter() - t0
+            self.strain = (float(st.box[self.P.XTOP]) - x0) / self.height
+            return seconds
         finally:
             numba.set_num_threads(old)
 
@@ -402,17 +406,21 @@ class ShearCost(Case):
         self._round(1)
 
     def once(self):
-        steps = int(self.params["steps"])
-        seconds = self._round(steps)
         per_strain = self.height / (self.velocity * self.dt)
-        self.last = {"steps_per_strain": per_strain}
-        return {"strain1_s": per_strain * seconds / steps,
+        whole = "strain" in self.params
+        steps = (math.ceil(float(self.params["strain"]) * per_strain) if whole
+                 else int(self.params["steps"]))
+        seconds = self._round(steps)
+        self.last = {"steps_per_strain": per_strain, "steps": steps, "strain": self.strain}
+        return {"strain1_s": seconds / self.strain if whole else per_strain * seconds / steps,
                 RATE.name: self.p.n * steps / seconds}
 
     def facts(self):
         return {"n": self.p.n, "glued": self.glued, "thickness_m": round(self.height, 4),
                 "velocity_m_s": self.velocity,
-                "steps_per_strain": round(self.last.get("steps_per_strain", 0.0))}
+                "steps_per_strain": round(self.last.get("steps_per_strain", 0.0)),
+                "steps_timed": self.last.get("steps"),
+                "strain_reached": round(self.last.get("strain", 0.0), 4)}
 
     def close(self):
         if getattr(self, "work", None) is not None:
