@@ -142,7 +142,7 @@ RECORD_FIELDS = {"case", "metric", "value", "unit", "better", "repeats", "min", 
 
 def test_harness_quick_run_writes_records_and_the_report_reads_them(tmp_path):
     records = tmp_path / "records.jsonl"
-    text = _run("run.py", "--quick", "--cases", "ipsdem_1t,short_run,scaling,memory,cli_help",
+    text = _run("run.py", "--quick", "--cases", "ipsdem_1t,short_run,scaling,memory,cli_help,shear_strain1_2t",
                 "--records", str(records), "--lammps-venv", str(tmp_path / "no-lammps"))
     recs = [json.loads(line) for line in records.read_text().splitlines()]
     assert all(set(r) >= RECORD_FIELDS for r in recs)
@@ -153,6 +153,12 @@ def test_harness_quick_run_writes_records_and_the_report_reads_them(tmp_path):
         rec = by[(case, "particle_steps_per_s")]
         assert rec["status"] == "skipped" and "LAMMPS not found" in rec["note"]
         assert rec["value"] is None and rec["repeats"] == 0
+    # a whole strain (quick: 0.001) is sheared, and the wall time taken over the strain reached
+    shear = by[("shear_strain1_2t", "strain1_s")]
+    if shear["status"] == "ok":  # skipped where numba has one thread
+        assert shear["params"]["strain_reached"] == pytest.approx(0.001, rel=0.02)
+        assert abs(shear["params"]["steps_timed"]
+                   - 0.001 * shear["params"]["steps_per_strain"]) <= 1.0
     cli = by[("cli_help", "process_s")]
     assert cli["status"] == "ok" and 0.0 < cli["value"] < 30.0 and cli["unit"] == "s"
     tp = by[("ipsdem_1t", "particle_steps_per_s")]
