@@ -1,0 +1,104 @@
+"""``a - b`` with pressure solution from a layer near its steady porosity: velocity steps
+taken after a long run-in, so that the compaction no longer mixes into them (docs/gouge.md 10).
+
+Each sample is the layer of ``gouge_dry_friction.py`` (846 spheres, 1 MPa), dry and with
+the diffusion law at the fixed model Z ``--z`` in every shear phase, as in
+``gouge_rate_dependence.py``:
+
+1. ``runin``: sheared at inertial number ``I0`` to the shear strain ``--runin``, by which
+   the layer with pressure solution has compacted most of the way to its steady porosity;
+2. ``steps``: from the run-in's final state (its checkpoint), ``I0`` for ``--strain / 2``,
+   then ``I0 * --ratio`` and ``I0`` again for ``--strain`` each.
+
+``a - b`` is the slope of the three steady frictions against ``ln v``: with two points at
+``I0`` on either side of the slow step, the least-squares slope is the slow step's friction
+against the mean of the two, which takes out a drift of the friction linear in time
+(derived).
+
+    python studies/gouge_steady_steps.py --seeds 1 --workers 2
+
+Runs go to ``studies/runs/gouge_steady/`` (``-o``); running again continues them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+import ipsdem
+from gouge_dry_friction import DENSITY, STRESS, THICKNESS
+from gouge_rate_dependence import rate_config
+from ipsdem.analysis.friction import a_minus_b, steady_friction
+from ipsdem.model.config import parse_config
+from ipsdem.runs.sweep import run_sweep
+
+
+def steps_config(runin: dict, source: str, i0: float, ratio: float, strain: float) -> dict:
+    """The run-in's configuration continued from its checkpoint ``source`` through the
+    steps ``I0``, ``I0 * ratio``, ``I0``."""
+    cfg = {k: v for k, v in runin.items() if k not in ("sample", "domain", "phase")}
+    cfg["sample"] = {"source": "checkpoint", "path": source}
+    cfg["domain"] = {"lateral": "periodic"}
+    shear = runin["phase"][-1]
+    v0 = shear["shear_velocity"]
+    cfg["phase"] = [dict(shear, name=f"I={i0 * f:g}", shear_velocity=v0 * f,
+                         until={"shear_strain": s})
+                    for f, s in ((1.0, strain / 2), (ratio, strain), (1.0, strain))]
+    return cfg
+
+
+def steps_table(path: Path) -> dict:
+    res = ipsdem.read_results(path)
+    steady = steady_friction(res["friction"], res["load_velocity"])
+    ab = a_minus_b(steady) if len(steady) >= 2 else None
+    return {"steady": [s._asdict() for s in steady],
+            "a_minus_b": None if ab is None else ab._asdict(),
+            "porosity": [float(res["porosity"][0]), float(res["porosity"][-1])]}
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--size", type=float, default=8.0)
+    ap.add_argument("--i0", type=float, default=1e-3)
+    ap.add_argument("--ratio", type=float, default=0.3, help="the slow step's velocity / I0's")
+    ap.add_argument("--runin", type=float, default=4.0, help="shear strain of the run-in")
+    ap.add_argument("--strain", type=float, default=1.0, help="shear strain of each step")
+    ap.add_argument("--z", type=float, default=1e-12)
+    ap.add_argument("--seeds", default="1")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("-o", "--out", default=str(Path(__file__).parent / "runs" / "gouge_steady"))
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    cases, depends = [], {}
+    for seed in (int(s) for s in args.seeds.split(",")):
+        for label, z in (("dry", None), ("ps", args.z)):
+            # the run-in is the rate study's first phase alone (it shears twice --strain)
+            runin = rate_config(args.size, args.i0, [1.0], args.runin / 2.0, seed, z)
+            name = f"seed{seed}/{label}_runin"
+            cases.append((name, parse_config(runin)))
+            steps = steps_config(runin, f"{label}_runin.h5", args.i0, args.ratio, args.strain)
+            cases.append((f"seed{seed}/{label}_steps", parse_config(steps, base_dir=out / f"seed{seed}")))
+            depends[f"seed{seed}/{label}_steps"] = name
+    for case in run_sweep(cases, out, workers=args.workers, depends_on=depends):
+        print(case.name, case.status, case.detail or case.error or "")
+    table = {name: steps_table(out / f"{name}.h5") for name, _ in cases
+             if name.endswith("_steps") and (out / f"{name}.h5").exists()}
+    (out / "steady_steps.json").write_text(json.dumps(table, indent=1))
+    v0 = args.i0 / (2 * 0.5 * math.sqrt(DENSITY / STRESS)) * THICKNESS
+    print(f"I0 velocity {v0:.4g} m/s, slow step {args.ratio:g} of it; model Z {args.z:g}")
+    print("| case | steady friction I0, slow, I0 | a - b | porosity, start -> end |")
+    print("|---|---|---|---|")
+    for name, row in table.items():
+        mus = ", ".join(f"{s['friction']:.4f} +- {s['stderr']:.4f}" for s in row["steady"])
+        ab = row["a_minus_b"]
+        abs_ = "-" if ab is None else f"{ab['value']:.4f} +- {ab['stderr']:.4f}"
+        p0, p1 = row["porosity"]
+        print(f"| {name} | {mus} | {abs_} | {100 * p0:.2f} -> {100 * p1:.2f} % |")
+
+
+if __name__ == "__main__":
+    main()
