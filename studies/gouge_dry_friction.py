@@ -37,6 +37,12 @@ THICKNESS = 12.0  # m, the layer's height after loading, about 12 mean diameters
 SOLID = 0.6  # the solid fraction of the loaded layer, for the sphere count
 
 
+def shear_velocity(inertial: float) -> float:
+    """The plate velocity [m/s] of inertial number ``inertial`` over the loaded layer,
+    ``V = I H / (d sqrt(rho / P))`` with ``d`` the mean diameter (docs/gouge.md 3)."""
+    return inertial / ((R_MIN + R_MAX) * math.sqrt(DENSITY / STRESS)) * THICKNESS
+
+
 def case_config(size: float, inertial: list[float], strain: float, seed: int) -> dict:
     """The configuration of one layer ``size`` x ``size`` m sheared at each ``inertial``."""
     r_mean = 0.5 * (R_MIN + R_MAX)
@@ -49,7 +55,7 @@ def case_config(size: float, inertial: list[float], strain: float, seed: int) ->
          "until": {"settled": 1e-5, "steps": 300000}},
     ]
     for k, i_number in enumerate(inertial):
-        velocity = i_number / (d * math.sqrt(DENSITY / STRESS)) * THICKNESS
+        velocity = shear_velocity(i_number)
         phases.append({"name": f"I={i_number:g}", "kind": "shear", "stress": STRESS,
                        "shear_velocity": velocity, "plate_depth": d,
                        "until": {"shear_strain": strain * (2.0 if k == 0 else 1.0)}})

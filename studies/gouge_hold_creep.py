@@ -28,13 +28,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
 import ipsdem
-from gouge_dry_friction import DENSITY, STRESS, THICKNESS, case_config
+from gouge_dry_friction import STRESS, case_config, shear_velocity
 from ipsdem.analysis.rates import rate_at_porosity
 from ipsdem.model.config import parse_config
 from ipsdem.runs.sweep import run_sweep
@@ -96,7 +95,7 @@ def main(argv=None) -> None:
              if (out / f"{name}.h5").exists()}
     (out / "hold.json").write_text(json.dumps({"porosities": porosities.tolist(),
                                                "cases": table}, indent=1))
-    v = args.inertial / (2 * 0.5 * math.sqrt(DENSITY / STRESS)) * THICKNESS
+    v = shear_velocity(args.inertial)
     print(f"shear velocity {v:.4g} m/s before the hold; model Z {args.z:g}")
     print("| case | porosity, start -> end | " + " | ".join(
         f"{100 * p:.1f} %" for p in porosities) + " |")

@@ -17,13 +17,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
 import ipsdem
-from gouge_dry_friction import DENSITY, STRESS, THICKNESS, case_config
+from gouge_dry_friction import case_config, shear_velocity
 from ipsdem.analysis.friction import a_minus_b, steady_friction
 from ipsdem.model.config import parse_config
 from ipsdem.runs.sweep import run_sweep
@@ -81,7 +80,7 @@ def main(argv=None) -> None:
     table = {name: steps_table(out / f"{name}.h5", steps) for name, _ in cases
              if (out / f"{name}.h5").exists()}
     (out / "rate.json").write_text(json.dumps(table, indent=1))
-    v0 = args.i0 / (2 * 0.5 * math.sqrt(DENSITY / STRESS)) * THICKNESS
+    v0 = shear_velocity(args.i0)
     print(f"run-in velocity {v0:.4g} m/s; model Z with pressure solution {args.z:g}")
     print("| case | steady friction of the steps | a - b | porosity at the end |")
     print("|---|---|---|---|")

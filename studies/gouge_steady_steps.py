@@ -24,13 +24,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
 import ipsdem
-from gouge_dry_friction import DENSITY, STRESS, THICKNESS
+from gouge_dry_friction import shear_velocity
 from gouge_rate_dependence import rate_config
 from ipsdem.analysis.friction import a_minus_b, steady_friction
 from ipsdem.model.config import parse_config
@@ -88,7 +87,7 @@ def main(argv=None) -> None:
     table = {name: steps_table(out / f"{name}.h5") for name, _ in cases
              if name.endswith("_steps") and (out / f"{name}.h5").exists()}
     (out / "steady_steps.json").write_text(json.dumps(table, indent=1))
-    v0 = args.i0 / (2 * 0.5 * math.sqrt(DENSITY / STRESS)) * THICKNESS
+    v0 = shear_velocity(args.i0)
     print(f"I0 velocity {v0:.4g} m/s, slow step {args.ratio:g} of it; model Z {args.z:g}")
     print("| case | steady friction I0, slow, I0 | a - b | porosity, start -> end |")
     print("|---|---|---|---|")
