@@ -18,6 +18,7 @@ from ipsdem.analysis.friction import (
     segments,
     steady_friction,
 )
+from ipsdem.analysis.friction import follows_slide
 from ipsdem.analysis.friction import velocity_steps as step_states
 
 
@@ -184,6 +185,7 @@ def test_velocity_steps_leave_out_the_run_in_and_the_slides_after_holds():
     assert a_minus_b(steps).value == pytest.approx(0.004, rel=1e-9)
     # through every slide the run-in and the healed slide bias the fit
     assert abs(a_minus_b(steady_friction(mu, v)).value - 0.004) > 1e-3
+    assert follows_slide(v) == [False, True, True, False]
     # a single slide, or slides separated by holds only, hold no step
     assert step_states(mu[:100], v[:100]) == []
     assert step_states(mu[200:], v[200:]) == []

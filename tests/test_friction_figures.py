@@ -180,6 +180,14 @@ def test_steady_figure_fits_the_velocity_steps_and_shows_the_other_slides_open(
     assert marks["velocity steps (fitted)"].get_mfc() == "k"
     assert marks["run-in and slides after holds"].get_mfc() == "none"
     assert len(marks["run-in and slides after holds"].get_xdata()) == 2
+    # short segments have no batch error (NaN): the steps are still told from the others
+    mu6, v6, _ = run_in_steps_hold_slide(n=6)
+    assert all(math.isnan(s.stderr) for s in steady_friction(mu6, v6))
+    ax = plot_steady_friction(steady_friction(mu6, v6),
+                              steps=step_states(mu6, v6)).get_axes()[0]
+    marks = {c.get_label(): c.lines[0] for c in ax.containers}
+    assert len(marks["velocity steps (fitted)"].get_xdata()) == 2
+    assert len(marks["run-in and slides after holds"].get_xdata()) == 2
     # friction_figures draws the steps' fit
     seen = {}
     import ipsdem.plotting.friction_figures as ff

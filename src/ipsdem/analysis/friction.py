@@ -128,29 +128,31 @@ def steady_friction(friction, velocity, fraction: float = 0.5,
     return out
 
 
+def follows_slide(velocity) -> list[bool]:
+    """For each sliding segment of ``velocity``, in the order of :func:`steady_friction`'s
+    states, whether it directly follows another sliding segment: whether it is a velocity
+    step (consecutive segments differ in velocity, so a slide after a slide is a step)."""
+    out = []
+    previous = 0.0  # the run's start is like a hold: the first slide is the run-in
+    for seg in segments(velocity):
+        if seg.velocity != 0.0:
+            out.append(previous != 0.0)
+        previous = seg.velocity
+    return out
+
+
 def velocity_steps(friction, velocity, fraction: float = 0.5,
                    batches: int = 5) -> list[Steady]:
     """The steady states of the velocity steps: the sliding segments that follow a sliding
-    segment at another velocity, in order.
+    segment at another velocity, in order (:func:`follows_slide`).
 
     The first slide (the run-in from rest) and every slide after a hold are left out: their
     friction carries the run-in's fabric or the hold's healing peak, not the steady rate
     dependence that ``a - b`` measures (Marone 1998, section 3: ``a - b`` from steps between
     steady slides).  Same ``fraction`` and ``batches`` as :func:`steady_friction`.
     """
-    v = np.asarray(velocity, dtype=float).ravel()
-    slides = iter(steady_friction(friction, v, fraction, batches))
-    out = []
-    previous = None
-    for seg in segments(v):
-        if seg.velocity == 0.0:
-            previous = None
-            continue
-        state = next(slides)
-        if previous is not None:
-            out.append(state)
-        previous = seg
-    return out
+    steady = steady_friction(friction, velocity, fraction, batches)
+    return [s for s, step in zip(steady, follows_slide(velocity)) if step]
 
 
 def _line_fit(x, y, sigma=None) -> Slope:

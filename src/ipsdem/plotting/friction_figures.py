@@ -39,11 +39,11 @@ from ipsdem.analysis.friction import (
     Slope,
     Steady,
     a_minus_b,
+    follows_slide,
     healing_rate,
     holds,
     segments,
     steady_friction,
-    velocity_steps,
 )
 from ipsdem.analysis.shear_profile import (
     ShearBand,
@@ -195,7 +195,11 @@ def plot_steady_friction(steady: list[Steady], fit: Slope | None = None, *,
         _message(ax, "no sliding segment")
         return fig
     fitted = steady if steps is None else steps
-    others = [] if steps is None else [s for s in steady if s not in steps]
+    # matched on what identifies a segment's state: a NaN error (a short segment) would
+    # make a state unequal to itself
+    step_keys = {(s.velocity, s.friction, s.samples) for s in fitted}
+    others = [] if steps is None else [s for s in steady
+                                       if (s.velocity, s.friction, s.samples) not in step_keys]
     for states, face, label in ((fitted, "k", "steady state +- standard error"
                                  if steps is None else "velocity steps (fitted)"),
                                 (others, "none", "run-in and slides after holds")):
@@ -320,7 +324,7 @@ def friction_figures(results, out_dir, *, fraction: float = 0.5, batches: int = 
                                              porosity=_get(results, "porosity")),
                         out_dir, NAMES[0])
     steady = steady_friction(mu, v, fraction, batches) if v is not None else []
-    steps = velocity_steps(mu, v, fraction, batches) if v is not None else []
+    steps = [s for s, step in zip(steady, follows_slide(v)) if step] if v is not None else []
     paths += save_figure(plot_steady_friction(steady, steps=steps), out_dir, NAMES[1])
     heals = holds(t, mu, v, fraction) if v is not None else []
     paths += save_figure(plot_healing(heals), out_dir, NAMES[2])
