@@ -379,13 +379,14 @@ class ShearCost(Case):
         rate = float(self.params.get("inertial", 1e-3)) / (d * math.sqrt(DENSITY / stress))
         self.velocity = rate * self.height
         st.box[P.VLOAD] = self.velocity
-        self.state, self.dt, self.P = st, float(st.par[P.DT]), P
+        self.state, self.dt = st, float(st.par[P.DT])
         self.glued = int((st.particles.plate != P.FREE).sum())
         self.last = {}
 
     def _round(self, steps: int) -> float:
         import numba
 
+        from ipsdem.engine import params as P
         from ipsdem.engine import stepping
 
         st = self.state.copy()
@@ -393,11 +394,11 @@ class ShearCost(Case):
         numba.set_num_threads(self.threads)
         try:
             stepping.advance(st, int(self.params.get("warmup", 50)))
-            x0 = float(st.box[self.P.XTOP])
+            x0 = float(st.box[P.XTOP])
             t0 = time.perf_counter()
             stepping.advance(st, steps)
             seconds = time.perf_counter() - t0
-            self.strain = (float(st.box[self.P.XTOP]) - x0) / self.height
+            self.strain = (float(st.box[P.XTOP]) - x0) / self.height
             return seconds
         finally:
             numba.set_num_threads(old)
