@@ -21,7 +21,7 @@ from ipsdem.io import checkpoint as ckmod
 from ipsdem.io.checkpoint import checkpoint_path, read_checkpoint, write_checkpoint
 from ipsdem.io.results import ResultsError
 from ipsdem.model.config import ConfigError, loads_config
-from ipsdem.runs.simulation import Simulation, resume
+from ipsdem.runs.simulation import Interrupted, Simulation, resume
 
 from conftest import checkpoint_sample, creep_phase, hold_phase
 
@@ -150,6 +150,26 @@ def test_ctrl_c_writes_checkpoint_and_exits_cleanly(reference, tmp_path):
     ck = read_checkpoint(checkpoint_path(out))
     assert ck.progress["progress"]["phase"] == 1
     resume(out, progress=False)
+    assert_same_results(reference / "ref.h5", out)
+
+
+def test_a_stop_file_stops_the_run_after_a_checkpoint_and_it_resumes_bit_for_bit(
+        reference, tmp_path):
+    """The way a sweep stops its runs on workers, which no signal reaches: once the stop
+    file exists the run writes its checkpoint and stops; resumed, it gives the results of a
+    run that never stopped."""
+    out, stop = tmp_path / "stopped.h5", tmp_path / "STOP"
+    stop.write_text("")
+    sim = Simulation(loads_config(run_config(120000)))
+    with pytest.raises(Interrupted):
+        sim.run(out, progress=False, stop_file=stop)
+    assert ipsdem.read_results(out).status == "interrupted"
+    ck = read_checkpoint(checkpoint_path(out))
+    assert ck.state.step == sim.state.step > 0  # the checkpoint is the state it stopped in
+    with pytest.raises(Interrupted):  # a resumed run obeys the file too
+        resume(out, progress=False, stop_file=stop)
+    stop.unlink()
+    resume(out, progress=False, stop_file=stop)
     assert_same_results(reference / "ref.h5", out)
 
 

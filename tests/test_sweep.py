@@ -1,6 +1,11 @@
 """Parameter sweeps: expanding the variations, running them on dask, re-running."""
 
 import os
+import signal
+import subprocess
+import sys
+import threading
+import time
 import tomllib
 
 import h5py
@@ -11,9 +16,12 @@ from click.testing import CliRunner
 import ipsdem
 from ipsdem.io.checkpoint import checkpoint_path
 from ipsdem.model.config import ConfigError, loads_config, parse_config
+from ipsdem.runs import simulation
 from ipsdem.runs.simulation import Simulation
 from ipsdem.runs.sweep import (
+    INTERRUPTED,
     NOT_RUN,
+    CaseResult,
     SweepError,
     dependency_order,
     expand,
@@ -22,9 +30,11 @@ from ipsdem.runs.sweep import (
     outcome_table,
     parse_vary,
     plan_case,
+    run_case,
     run_sweep,
     sweep_command,
 )
+from ipsdem.runs.sweep_stop import stop_file
 
 from conftest import checkpoint_sample, hold_phase, lattice_config
 
@@ -251,6 +261,89 @@ def test_rerun_skips_complete_resumes_checkpoint_restarts_stale(base, scheduler,
     assert loads_config(res.config).phase[1].stress == 5e5
     assert ipsdem.read_results(stale).status == "complete"
     assert "skipped" in outcome_table(again) and "resumed" in outcome_table(again)
+
+
+# --- stopping a sweep ----------------------------------------------------------------
+def _write_when(path, then, timeout=120.0):
+    """A thread that writes ``then`` once ``path`` exists (the run has begun)."""
+    def wait():
+        t0 = time.monotonic()
+        while not path.exists() and time.monotonic() - t0 < timeout:
+            time.sleep(0.01)
+        then.write_text("")
+
+    thread = threading.Thread(target=wait, daemon=True)
+    thread.start()
+    return thread
+
+
+def test_a_case_stops_at_the_stop_file_after_a_checkpoint_and_resumes(tmp_path, monkeypatch):
+    """run_case as a worker runs it: the sweep's stop file stops it after a checkpoint
+    (status interrupted, not failed); run again, it resumes and completes; a case asked to
+    stop before it starts does not start."""
+    monkeypatch.setattr(simulation, "STOP_FILE_POLL", 0.0)  # this run lasts a second
+    text = tiny(extra_phases=hold_phase(200_000, name="hold"))
+    results, stop = tmp_path / "case.h5", stop_file(tmp_path)
+    thread = _write_when(checkpoint_path(results), stop)
+    stopped = run_case("case", text, str(results), stop=str(stop))
+    thread.join()
+    assert stopped["status"] == INTERRUPTED and stopped["error"] is None, stopped
+    assert ipsdem.read_results(results).status == "interrupted"
+    with h5py.File(checkpoint_path(results), "r") as h5:
+        step = int(h5.attrs["step"])
+    assert 0 < step and f"checkpointed at step {step:,}" == stopped["detail"]
+    other = tmp_path / "other.h5"
+    idle = run_case("other", text, str(other), stop=str(stop))
+    assert (idle["status"], idle["action"]) == (INTERRUPTED, "none") and not other.exists()
+    stop.unlink()
+    done = run_case("case", text, str(results), stop=str(stop))
+    assert (done["status"], done["action"]) == ("complete", "resume"), done
+    res = ipsdem.read_results(results)
+    assert res.phase_ends[1]["ended_by"] == "steps"
+    load_end = res["step"][res["phase"] == 0][-1]
+    assert res["step"][-1] - load_end == 200_000  # the hold ran in full across the stop
+    table = outcome_table([CaseResult(name="a", action="run", status=INTERRUPTED,
+                                      results=results)])
+    assert "0 of 1 cases complete, 1 stopped" in table and "failed" not in table
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_sweep_with_every_running_case_checkpointed(tmp_path):
+    """Ctrl-C in a terminal reaches every process of the foreground group, the local
+    cluster's workers too: they ignore it, the client asks the runs to stop through the
+    stop file, and each writes its checkpoint; the command exits 130 with the table."""
+    path, out = tmp_path / "base.toml", tmp_path / "out"
+    path.write_text(tiny(extra_phases=hold_phase(5_000_000, name="hold")))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ipsdem.cli", "sweep", str(path), "--vary", "run.seed=1,2,3",
+         "-o", str(out), "--workers", "2", "-q"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        # a shell's background job ignores SIGINT, and so would the run it starts
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        ckpts = [checkpoint_path(out / f"run.seed={k}.h5") for k in (1, 2)]
+        t0 = time.monotonic()
+        while not all(c.exists() for c in ckpts):
+            assert proc.poll() is None and time.monotonic() - t0 < 240, proc.stderr.read()
+            time.sleep(0.1)
+        time.sleep(2.0)  # part way into the runs
+        os.killpg(proc.pid, signal.SIGINT)
+        output, err = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "stopped; run the same command again" in err
+    assert "3 stopped" in output and "not started" in output, output
+    for k in (1, 2):
+        results = out / f"run.seed={k}.h5"
+        assert ipsdem.read_results(results).status == "interrupted"
+        with h5py.File(checkpoint_path(results), "r") as h5:
+            step = int(h5.attrs["step"])
+        assert f"checkpointed at step {step:,}" in output
+        assert plan_case(results, loads_config((out / f"run.seed={k}.toml").read_text()))[0] \
+            == "resume"
+    assert not stop_file(out).exists()  # removed once every case had stopped
 
 
 # --- the command -------------------------------------------------------------------

@@ -11,6 +11,7 @@ Re-running the same command skips complete runs and resumes interrupted ones.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -130,6 +131,8 @@ def run_set(p: SetPlan, out_dir: Path, scheduler=None, workers=None,
 def paper_command(set_key: str, quick: bool, out_dir: Path | None, configs_only: bool,
                   scheduler: str | None, workers: int | None, quiet: bool) -> None:
     """Run one of the paper's simulation sets A-E, then its summary and figures."""
+    from ipsdem.runs.sweep import SweepInterrupted
+
     p = plan(set_key, quick)
     out_dir = out_dir or Path(f"paper-{p.key}{'-quick' if quick else ''}")
     mode = "quick (smaller than the paper's)" if quick else "full size (the paper's)"
@@ -143,6 +146,12 @@ def paper_command(set_key: str, quick: bool, out_dir: Path | None, configs_only:
                            progress=not quiet)
     except ConfigError as err:
         raise click.ClickException(str(err)) from None
+    except KeyboardInterrupt as err:
+        kept = ("the running ones wrote their checkpoints" if isinstance(err, SweepInterrupted)
+                else "the running ones lost what they ran since their last checkpoint")
+        click.echo(f"stopped ({kept}); run the same command again to continue the set in "
+                   f"{out_dir}: complete runs are skipped, the others resume", err=True)
+        sys.exit(130)
     failed = [r for r in manifest["runs"] if r["status"] != "complete"]
     report = _analyse(out_dir)
     click.echo(f"{len(manifest['runs']) - len(failed)} of {len(manifest['runs'])} runs complete "

@@ -75,7 +75,12 @@ STALL_STEPS = 500_000
 
 
 class Interrupted(Exception):
-    """The run was stopped by the user (Ctrl-C) after writing a checkpoint."""
+    """The run was stopped by the user (Ctrl-C, or its stop file) after writing a
+    checkpoint."""
+
+
+#: how often (wall seconds) a run looks for its stop file
+STOP_FILE_POLL = 1.0
 
 
 @dataclass(frozen=True)
@@ -571,14 +576,21 @@ class Simulation:
 
     # -- the run -------------------------------------------------------------
     def run(self, results: str | Path | None = None, progress: bool = True,
-            writer: ResultsWriter | None = None) -> Summary:
-        """Run the phases (from where the run stands); write results to ``results``."""
+            writer: ResultsWriter | None = None,
+            stop_file: str | Path | None = None) -> Summary:
+        """Run the phases (from where the run stands); write results to ``results``.
+
+        The run stops after writing a checkpoint (raising :class:`Interrupted`) on Ctrl-C
+        where it runs in the main thread, or, anywhere, once ``stop_file`` exists: a sweep's
+        way to stop runs on workers that no signal reaches."""
         if writer is None and results is not None:
             writer = ResultsWriter(results, self.cfg.to_toml(), self.phase_names, self.columns)
         self.writer = writer
         self.ckpt = checkpoint_path(writer.path) if writer is not None else None
         self._last_ckpt_wall = wallclock.monotonic()
         self._stop = False
+        self._stop_file = Path(stop_file) if stop_file is not None else None
+        self._last_stop_poll = -math.inf
         self._wall_start = wallclock.perf_counter()
         self._kernel_seconds_at_start = self.compile_clock.seconds
         first_step = self.state.step
@@ -668,6 +680,17 @@ class Simulation:
             self._stop = True
 
         return signal.signal(signal.SIGINT, handler)
+
+    def _stop_requested(self) -> bool:
+        """Whether the stop file exists (looked for once a STOP_FILE_POLL at most: a chunk
+        can be a millisecond)."""
+        if self._stop_file is None:
+            return False
+        now = wallclock.monotonic()
+        if now - self._last_stop_poll < STOP_FILE_POLL:
+            return False
+        self._last_stop_poll = now
+        return self._stop_file.exists()
 
     def checkpoint(self) -> None:
         if self.writer is None:
@@ -812,7 +835,7 @@ class Simulation:
                 reason = self.phase_done(phase)
                 if reason:
                     break
-                if self._stop:
+                if self._stop or self._stop_requested():
                     self.checkpoint()
                     raise Interrupted(f"interrupted in phase '{self.phase_names[k]}' at step "
                                       f"{st.step}; resume with: ipsdem resume RESULTS.h5")
@@ -888,7 +911,7 @@ def _damage(results: Path, kind: str, detail: str, ck: Checkpoint) -> str | None
 
 
 def resume(results: str | Path, progress: bool = True, threads: int | None = None,
-           announce=None) -> Summary:
+           announce=None, stop_file: str | Path | None = None) -> Summary:
     """Continue the run whose results file is ``results`` from its checkpoint.
 
     The results file is rebuilt from the checkpoint (time series, cycles and
@@ -897,7 +920,7 @@ def resume(results: str | Path, progress: bool = True, threads: int | None = Non
     A finished run whose results file is missing, cut short or unreadable has it
     rebuilt from its final checkpoint, which holds every sample and the final state;
     the summary's notes say which snapshots could not be recovered.  ``announce`` as
-    for :class:`Simulation`.
+    for :class:`Simulation`, ``stop_file`` as for :meth:`Simulation.run`.
     """
     from ipsdem.io.checkpoint import read_checkpoint
     from ipsdem.model.config import loads_config
@@ -933,7 +956,7 @@ def resume(results: str | Path, progress: bool = True, threads: int | None = Non
                                    ck.timeseries, ck.cycles, ck.progress["nsnap"])
     writer.phase_ends(sim.progress.ends)
     lost = writer.lost_snapshots
-    summary = sim.run(writer=writer, progress=progress)
+    summary = sim.run(writer=writer, progress=progress, stop_file=stop_file)
     if lost:
         summary.notes.append(
             f"{lost} snapshot(s) taken before the checkpoint could not be read from the old "

@@ -13,6 +13,12 @@ Running the same sweep again continues it: a case whose results are complete
 for the same configuration is skipped, a case with a checkpoint of the same
 configuration is resumed from it, and any other case starts afresh (replacing
 a stale results file).
+
+Ctrl-C stops a sweep without losing what its runs ran: each running case writes its
+checkpoint and stops, the cases not started do not start, and the sweep ends once they
+have (a second Ctrl-C stops at once, losing what the runs ran since their last
+checkpoint).  The request travels as a file, ``DIR/STOP`` (:mod:`ipsdem.runs.sweep_stop`),
+which can also be made by hand to stop a sweep on a cluster of one's own.
 """
 
 from __future__ import annotations
@@ -38,13 +44,23 @@ import click
 from ipsdem.io.checkpoint import checkpoint_path
 from ipsdem.io.results import ResultsError, read_attrs, read_info
 from ipsdem.model.config import Config, ConfigError, loads_config, parse_config
+from ipsdem.runs.sweep_stop import clear_stop, request_stop, stop_file, worker_plugin
 
-__all__ = ["CaseResult", "SweepError", "expand", "local_cluster", "make_cases", "outcome_table",
+__all__ = ["CaseResult", "SweepError", "SweepInterrupted", "expand", "local_cluster", "make_cases", "outcome_table",
            "parse_vary", "plan_case", "run_case", "run_sweep", "sweep_command"]
 
 
 class SweepError(RuntimeError):
     """The sweep itself cannot go on (no scheduler, bad case names)."""
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """The sweep was stopped (Ctrl-C) after its running cases wrote their checkpoints;
+    ``outcomes`` holds every case's :class:`CaseResult`."""
+
+    def __init__(self, outcomes: list):
+        super().__init__("the sweep was stopped; its running cases wrote their checkpoints")
+        self.outcomes = outcomes
 
 
 # --- expanding the variations ---------------------------------------------------
@@ -320,8 +336,16 @@ def _complete_line(results: Path) -> str:
         return "complete"
 
 
-def run_case(name: str, config_toml: str, results: str, topic: str | None = None) -> dict:
-    """Run (skip, resume or start) one case; never raises: failures come back as data."""
+#: the status of a case stopped by the sweep's stop request (it resumes when run again)
+INTERRUPTED = "interrupted"
+
+
+def run_case(name: str, config_toml: str, results: str, topic: str | None = None,
+             stop: str | None = None) -> dict:
+    """Run (skip, resume or start) one case; never raises: failures come back as data.
+
+    Once the file ``stop`` exists the run writes its checkpoint and stops (status
+    ``"interrupted"``); a case asked to stop before it starts does not start."""
     import numba
 
     t0 = time.perf_counter()
@@ -336,19 +360,27 @@ def run_case(name: str, config_toml: str, results: str, topic: str | None = None
         out["action"] = action
         if action == "skip":
             out["status"], out["detail"] = "complete", _complete_line(results)
+        elif stop is not None and Path(stop).exists():
+            out["action"], out["status"] = "none", INTERRUPTED
+            out["detail"] = "not started: the sweep was asked to stop"
         elif action == "resume":
             from ipsdem.runs.simulation import resume
 
-            summary = resume(results, progress=False)
+            summary = resume(results, progress=False, stop_file=stop)
             out["status"], out["detail"] = summary.status, f"resumed {reason}; {summary.line()}"
         else:
             from ipsdem.runs.simulation import Simulation
 
             checkpoint_path(results).unlink(missing_ok=True)
-            summary = Simulation(cfg).run(results=results, progress=False)
+            summary = Simulation(cfg).run(results=results, progress=False, stop_file=stop)
             out["status"], out["detail"] = summary.status, summary.line()
     except Exception as err:  # noqa: BLE001 - one failed case must not stop the sweep
-        out["status"], out["error"] = "failed", _error_message(err, results)
+        from ipsdem.runs.simulation import Interrupted
+
+        if isinstance(err, Interrupted):
+            out["status"], out["detail"] = INTERRUPTED, f"checkpointed at step {_step(results)}"
+        else:
+            out["status"], out["error"] = "failed", _error_message(err, results)
     out["seconds"] = time.perf_counter() - t0
     _announce(topic, name, end=True)
     return out
@@ -358,8 +390,19 @@ def run_case(name: str, config_toml: str, results: str, topic: str | None = None
 NOT_RUN = "not run"
 
 
+def _step(results: Path) -> str:
+    """The step of a run's checkpoint, for the table ('?' where it cannot be read)."""
+    import h5py
+
+    try:
+        with h5py.File(checkpoint_path(results), "r", locking=False) as h5:
+            return f"{int(h5.attrs['step']):,}"
+    except Exception:  # noqa: BLE001 - only words for the table
+        return "?"
+
+
 def run_case_after(name: str, config_toml: str, results: str, topic: str | None,
-                   *dependencies: dict) -> dict:
+                   stop: str | None, *dependencies: dict) -> dict:
     """:func:`run_case`, once the cases this one depends on have finished
     (``dependencies``: their outcomes, which dask hands over when they are done); not run
     where one of them did not complete (its results are this one's input)."""
@@ -369,7 +412,7 @@ def run_case_after(name: str, config_toml: str, results: str, topic: str | None,
             return {"name": name, "action": "none", "status": NOT_RUN, "detail": "",
                     "error": f"its dependency {dep.get('name')} did not complete ({why})",
                     "seconds": 0.0}
-    return run_case(name, config_toml, results, topic)
+    return run_case(name, config_toml, results, topic, stop)
 
 
 def _as_names(deps) -> tuple[str, ...]:
@@ -409,7 +452,8 @@ class CaseResult:
 
     name: str
     action: str  # "skip" (already complete), "resume" or "run"
-    status: str  # "complete", "failed" or "not run" (its dependency did not complete)
+    status: str  # "complete", "failed", "interrupted" (stopped after a checkpoint) or
+    # "not run" (its dependency did not complete)
     results: Path
     detail: str = ""  # the run's summary line
     error: str | None = None  # why it failed
@@ -529,8 +573,49 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
             show()
 
     topic = f"ipsdem-sweep-{uuid.uuid4().hex}"
+    stop = str(stop_file(out_dir))
     futures = {}
+
+    def outcome(fut, name: str, path: str) -> CaseResult:
+        try:
+            r = fut.result()
+            return CaseResult(name=name, action=r["action"], status=r["status"],
+                              results=Path(path), detail=r["detail"], error=r["error"],
+                              seconds=r["seconds"])
+        except Exception as err:  # noqa: BLE001 - e.g. the worker died (KilledWorker)
+            failed_deps = [outcomes[d] for d in depends_on.get(name, ())
+                           if d in outcomes and not outcomes[d].ok]
+            dep = failed_deps[0] if failed_deps else None
+            if dep is not None:  # the error is its dependency's
+                return CaseResult(name=name, action="none", status=NOT_RUN,
+                                  results=Path(path),
+                                  error=f"its dependency {dep.name} did not complete "
+                                        f"({dep.error or dep.status})")
+            return CaseResult(name=name, action="run", status="failed", results=Path(path),
+                              error=f"{type(err).__name__}: {err}")
+
+    def collect() -> None:
+        nonlocal failed
+        waiting = [fut for fut, (name, _) in futures.items() if name not in outcomes]
+        for fut in as_completed(waiting, loop=client.loop):
+            name, path = futures[fut]
+            res = outcome(fut, name, path)
+            outcomes[name] = res
+            with lock:
+                finished.add(name)
+                if not res.ok and res.status != INTERRUPTED:
+                    failed += 1
+                    bar.write(f"{res.status}: {name}: {res.error}", file=sys.stderr)
+                show(refresh=False)
+                bar.update(1)
+
     try:
+        clear_stop(out_dir)  # an earlier sweep's request must not stop this one
+        if any(thing is not client for thing in owned):  # a local cluster of our own
+            try:
+                client.register_plugin(worker_plugin())
+            except Exception:  # noqa: BLE001 - then Ctrl-C loses the runs' last minutes
+                pass
         if progress:
             try:
                 client.subscribe_topic(topic, on_start)
@@ -543,44 +628,27 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
             key = f"ipsdem-case-{name.replace('/', '.')}-{uuid.uuid4().hex[:8]}"
             t = topic if progress else None
             if name in depends_on:
-                fut = client.submit(run_case_after, name, text, path, t,
+                fut = client.submit(run_case_after, name, text, path, t, stop,
                                     *[future_of[d] for d in depends_on[name]], key=key,
                                     pure=False)
             else:
-                fut = client.submit(run_case, name, text, path, t, key=key, pure=False)
+                fut = client.submit(run_case, name, text, path, t, stop, key=key, pure=False)
             future_of[name] = fut
             futures[fut] = (name, path)
         with lock:
             show()
-        for fut in as_completed(list(futures), loop=client.loop):
-            name, path = futures[fut]
-            try:
-                r = fut.result()
-                res = CaseResult(name=name, action=r["action"], status=r["status"],
-                                 results=Path(path), detail=r["detail"], error=r["error"],
-                                 seconds=r["seconds"])
-            except Exception as err:  # noqa: BLE001 - e.g. the worker died (KilledWorker)
-                failed_deps = [outcomes[d] for d in depends_on.get(name, ())
-                               if d in outcomes and not outcomes[d].ok]
-                dep = failed_deps[0] if failed_deps else None
-                if dep is not None:  # the error is its dependency's
-                    res = CaseResult(name=name, action="none", status=NOT_RUN,
-                                     results=Path(path),
-                                     error=f"its dependency {dep.name} did not complete "
-                                           f"({dep.error or dep.status})")
-                else:
-                    res = CaseResult(name=name, action="run", status="failed",
-                                     results=Path(path), error=f"{type(err).__name__}: {err}")
-            outcomes[name] = res
-            with lock:
-                finished.add(name)
-                if not res.ok:
-                    failed += 1
-                    bar.write(f"{res.status}: {name}: {res.error}", file=sys.stderr)
-                show(refresh=False)
-                bar.update(1)
-    except BaseException:
-        if futures:
+        try:
+            collect()
+        except KeyboardInterrupt:
+            request_stop(out_dir)
+            bar.write("stopping: each running case writes its checkpoint and stops "
+                      "(Ctrl-C again to stop at once, losing what they ran since their last "
+                      "checkpoint)", file=sys.stderr)
+            collect()
+            clear_stop(out_dir)
+            raise SweepInterrupted([outcomes[name] for name in names if name in outcomes])
+    except BaseException as err:
+        if futures and not isinstance(err, SweepInterrupted):
             try:
                 client.cancel(list(futures))
             except Exception:  # noqa: BLE001
@@ -615,8 +683,11 @@ def outcome_table(results: list[CaseResult]) -> str:
              for row in rows]
     n_ok = sum(r.ok for r in results)
     n_skipped = sum(r.status == NOT_RUN for r in results)
-    n_failed = len(results) - n_ok - n_skipped
+    n_stopped = sum(r.status == INTERRUPTED for r in results)
+    n_failed = len(results) - n_ok - n_skipped - n_stopped
     lines.append(f"{n_ok} of {len(results)} cases complete"
+                 + (f", {n_stopped} stopped (run the sweep again to continue them)"
+                    if n_stopped else "")
                  + (f", {n_failed} failed" if n_failed else "")
                  + (f", {n_skipped} not run (their dependency did not complete)"
                     if n_skipped else ""))
@@ -649,7 +720,9 @@ def sweep_command(base: Path, vary: tuple[str, ...], out_dir: Path, scheduler: s
     """Run BASE once for each combination of the --vary values, in parallel (dask).
 
     Every case is validated before any runs. Prints a table of the outcomes;
-    the exit status is 1 if any case failed (the others still run).
+    the exit status is 1 if any case failed (the others still run). Ctrl-C (or a file
+    OUTPUT/STOP) stops the sweep: each running case writes its checkpoint and stops, and
+    the same command continues it.
     """
     if scheduler is not None and workers is not None:
         raise click.UsageError("--workers sizes the local cluster; it does not apply with "
@@ -675,6 +748,12 @@ def sweep_command(base: Path, vary: tuple[str, ...], out_dir: Path, scheduler: s
                             progress=not quiet)
     except (SweepError, ResultsError, OSError) as err:
         raise click.ClickException(str(err)) from None
+    except SweepInterrupted as stopped:
+        click.echo(outcome_table(stopped.outcomes))
+        click.echo(f"stopped; run the same command again to continue the sweep in {out_dir} "
+                   "(complete cases are skipped, the others resume from their checkpoints)",
+                   err=True)
+        sys.exit(130)
     except KeyboardInterrupt:
         click.echo(f"interrupted; run the same command again to continue the sweep in "
                    f"{out_dir} (complete cases are skipped, the others resume from their "
