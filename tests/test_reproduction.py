@@ -71,3 +71,52 @@ def test_tidy_keeps_the_checkpoints_that_runs_start_from(tmp_path):
                             status="complete")
         (d / f"{name}.checkpoint.h5").write_bytes(b"")
     assert tidy.finished_checkpoints(tmp_path) == [d / "D_friction=1.checkpoint.h5"]
+
+
+def _quasi_static():
+    sys.path.insert(0, str(ROOT))
+    try:
+        import quasi_static
+    finally:
+        sys.path.remove(str(ROOT))
+    return quasi_static
+
+
+QS_TABLE = ROOT / "quasi_static" / "quasi_static.json"
+
+
+@pytest.mark.skipif(not QS_TABLE.exists(), reason="no quasi-static check in the record yet")
+def test_the_quasi_static_check_gives_its_table():
+    """The committed check runs give the quasi-static table, and README.md shows it."""
+    qs = _quasi_static()
+    table = json.loads(QS_TABLE.read_text())
+    again = json.loads(json.dumps(qs.analyse(list(qs.CHECKS)), allow_nan=False))
+    assert [c["check"] for c in again["checks"]] == [c["check"] for c in table["checks"]]
+    for got, kept in zip(again["checks"], table["checks"]):
+        assert [r["porosity"] for r in got["rows"]] == [r["porosity"] for r in kept["rows"]]
+        for a, b in zip(got["rows"], kept["rows"]):
+            for k, value in b.items():
+                assert a[k] == (value if value is None else pytest.approx(value, rel=1e-9)), k
+        assert got["runs"] == kept["runs"]
+    assert qs.markdown(table) in (ROOT / "README.md").read_text()
+
+
+def test_the_quasi_static_check_changes_only_the_target():
+    """Each check's config is its record run's with the target inertial number divided by
+    the ratio, nothing else; the run compared with is the same setting's other seed."""
+    import tomllib
+
+    qs = _quasi_static()
+    for key, (set_key, name, other) in qs.CHECKS.items():
+        ref = tomllib.loads((ROOT / set_key / "configs" / f"{name}.toml").read_text())
+        check_name, data, target = qs.check_config(set_key, name)
+        assert check_name == f"{name}_I1e-05"
+        assert target == pytest.approx(ref["pressure_solution"]["adaptive"]["inertial_number"]
+                                       / qs.RATIO)
+        data["pressure_solution"]["adaptive"]["inertial_number"] = \
+            ref["pressure_solution"]["adaptive"]["inertial_number"]
+        assert data == ref
+        assert (ROOT / set_key / "configs" / f"{other}.toml").exists()
+        theirs = tomllib.loads((ROOT / set_key / "configs" / f"{other}.toml").read_text())
+        theirs["run"]["seed"] = ref["run"]["seed"]
+        assert theirs == ref  # the other seed differs by its seed only
