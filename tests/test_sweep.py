@@ -346,6 +346,29 @@ def test_ctrl_c_stops_a_sweep_with_every_running_case_checkpointed(tmp_path):
     assert not stop_file(out).exists()  # removed once every case had stopped
 
 
+def test_a_run_reports_where_it_stands_without_changing_its_results(tmp_path, monkeypatch):
+    """A sweep's progress: the run tells its report its phase, step and porosity every so
+    often; the results are those of a run without one, bit for bit."""
+    monkeypatch.setattr(simulation, "REPORT_EVERY", 0.0)
+    cfg = loads_config(tiny())
+    heard = []
+    Simulation(cfg).run(tmp_path / "a.h5", progress=False, report=heard.append)
+    Simulation(cfg).run(tmp_path / "b.h5", progress=False)
+    a, b = ipsdem.read_results(tmp_path / "a.h5"), ipsdem.read_results(tmp_path / "b.h5")
+    for name in a.timeseries:
+        assert np.array_equal(a[name], b[name], equal_nan=True), name
+    assert [w["phase"] for w in heard[:1]] == ["load"] and heard[-1]["phase"] == "hold"
+    steps = [w["step"] for w in heard]
+    assert steps == sorted(steps) and steps[-1] <= a["step"][-1]
+    assert all(0.0 < w["porosity"] < 1.0 for w in heard)
+
+    def broken(where):
+        raise RuntimeError("the client went away")
+
+    Simulation(cfg).run(tmp_path / "c.h5", progress=False, report=broken)  # runs on
+    assert np.array_equal(ipsdem.read_results(tmp_path / "c.h5")["porosity"], a["porosity"])
+
+
 # --- the command -------------------------------------------------------------------
 def test_command_runs_sweep_and_exits_nonzero_on_failure(scheduler, tmp_path):
     path = tmp_path / "base.toml"

@@ -81,6 +81,8 @@ class Interrupted(Exception):
 
 #: how often (wall seconds) a run looks for its stop file
 STOP_FILE_POLL = 1.0
+#: how often (wall seconds) a run tells its ``report`` where it stands
+REPORT_EVERY = 10.0
 
 
 @dataclass(frozen=True)
@@ -577,12 +579,14 @@ class Simulation:
     # -- the run -------------------------------------------------------------
     def run(self, results: str | Path | None = None, progress: bool = True,
             writer: ResultsWriter | None = None,
-            stop_file: str | Path | None = None) -> Summary:
+            stop_file: str | Path | None = None, report=None) -> Summary:
         """Run the phases (from where the run stands); write results to ``results``.
 
         The run stops after writing a checkpoint (raising :class:`Interrupted`) on Ctrl-C
         where it runs in the main thread, or, anywhere, once ``stop_file`` exists: a sweep's
-        way to stop runs on workers that no signal reaches."""
+        way to stop runs on workers that no signal reaches.  ``report``, if given, is
+        called every :data:`REPORT_EVERY` seconds with where the run stands (a dict: phase,
+        step, porosity): a sweep's progress, where no bar can be drawn."""
         if writer is None and results is not None:
             writer = ResultsWriter(results, self.cfg.to_toml(), self.phase_names, self.columns)
         self.writer = writer
@@ -591,6 +595,7 @@ class Simulation:
         self._stop = False
         self._stop_file = Path(stop_file) if stop_file is not None else None
         self._last_stop_poll = -math.inf
+        self._report, self._last_report = report, wallclock.monotonic()
         self._wall_start = wallclock.perf_counter()
         self._kernel_seconds_at_start = self.compile_clock.seconds
         first_step = self.state.step
@@ -680,6 +685,17 @@ class Simulation:
             self._stop = True
 
         return signal.signal(signal.SIGINT, handler)
+
+    def _maybe_report(self, k: int) -> None:
+        now = wallclock.monotonic()
+        if now - self._last_report < REPORT_EVERY:
+            return
+        self._last_report = now
+        try:
+            self._report({"phase": self.phase_names[k], "step": int(self.state.step),
+                          "porosity": float(obs.porosity(self.state))})
+        except Exception:  # noqa: BLE001 - progress must never stop a run
+            self._report = None
 
     def _stop_requested(self) -> bool:
         """Whether the stop file exists (looked for once a STOP_FILE_POLL at most: a chunk
@@ -835,6 +851,8 @@ class Simulation:
                 reason = self.phase_done(phase)
                 if reason:
                     break
+                if self._report is not None:
+                    self._maybe_report(k)
                 if self._stop or self._stop_requested():
                     self.checkpoint()
                     raise Interrupted(f"interrupted in phase '{self.phase_names[k]}' at step "
@@ -911,7 +929,7 @@ def _damage(results: Path, kind: str, detail: str, ck: Checkpoint) -> str | None
 
 
 def resume(results: str | Path, progress: bool = True, threads: int | None = None,
-           announce=None, stop_file: str | Path | None = None) -> Summary:
+           announce=None, stop_file: str | Path | None = None, report=None) -> Summary:
     """Continue the run whose results file is ``results`` from its checkpoint.
 
     The results file is rebuilt from the checkpoint (time series, cycles and
@@ -920,7 +938,7 @@ def resume(results: str | Path, progress: bool = True, threads: int | None = Non
     A finished run whose results file is missing, cut short or unreadable has it
     rebuilt from its final checkpoint, which holds every sample and the final state;
     the summary's notes say which snapshots could not be recovered.  ``announce`` as
-    for :class:`Simulation`, ``stop_file`` as for :meth:`Simulation.run`.
+    for :class:`Simulation`, ``stop_file`` and ``report`` as for :meth:`Simulation.run`.
     """
     from ipsdem.io.checkpoint import read_checkpoint
     from ipsdem.model.config import loads_config
@@ -956,7 +974,7 @@ def resume(results: str | Path, progress: bool = True, threads: int | None = Non
                                    ck.timeseries, ck.cycles, ck.progress["nsnap"])
     writer.phase_ends(sim.progress.ends)
     lost = writer.lost_snapshots
-    summary = sim.run(writer=writer, progress=progress, stop_file=stop_file)
+    summary = sim.run(writer=writer, progress=progress, stop_file=stop_file, report=report)
     if lost:
         summary.notes.append(
             f"{lost} snapshot(s) taken before the checkpoint could not be read from the old "

@@ -313,6 +313,20 @@ def _announce(topic: str | None, name: str, end: bool = False) -> None:
         pass
 
 
+def _reporter(topic: str | None, name: str):
+    """Where the case's run stands, sent to the sweep's client every so often (None: not
+    on a worker, or no progress wanted)."""
+    if topic is None:
+        return None
+    try:
+        from distributed import get_worker
+
+        worker = get_worker()
+    except Exception:  # noqa: BLE001 - not on a worker
+        return None
+    return lambda where: worker.log_event(topic, {"case": name, "where": where})
+
+
 def _error_message(err: BaseException, results: Path) -> str:
     from ipsdem.engine.stepping import BlowUpError
 
@@ -366,13 +380,15 @@ def run_case(name: str, config_toml: str, results: str, topic: str | None = None
         elif action == "resume":
             from ipsdem.runs.simulation import resume
 
-            summary = resume(results, progress=False, stop_file=stop)
+            summary = resume(results, progress=False, stop_file=stop,
+                             report=_reporter(topic, name))
             out["status"], out["detail"] = summary.status, f"resumed {reason}; {summary.line()}"
         else:
             from ipsdem.runs.simulation import Simulation
 
             checkpoint_path(results).unlink(missing_ok=True)
-            summary = Simulation(cfg).run(results=results, progress=False, stop_file=stop)
+            summary = Simulation(cfg).run(results=results, progress=False, stop_file=stop,
+                                          report=_reporter(topic, name))
             out["status"], out["detail"] = summary.status, summary.line()
     except Exception as err:  # noqa: BLE001 - one failed case must not stop the sweep
         from ipsdem.runs.simulation import Interrupted
@@ -560,16 +576,25 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
     bar = tqdm(total=len(jobs), desc="sweep", unit="run", disable=not progress,
                dynamic_ncols=True, file=sys.stderr)
 
+    where: dict[str, str] = {}  # where each running case stands, by its own word
+
     def show(refresh=True):
-        bar.set_postfix_str(f"running={len(started - ended - finished)} failed={failed}",
-                            refresh=refresh)
+        running = started - ended - finished
+        text = f"running={len(running)} failed={failed}"
+        stands = [f"{name}: {where[name]}" for name in sorted(running) if name in where]
+        bar.set_postfix_str("; ".join([text] + stands), refresh=refresh)
 
     def on_start(event):
         msg = event[1] if isinstance(event, tuple) else event
         if not isinstance(msg, dict):
             return
         with lock:
-            (ended if msg.get("end") else started).add(msg.get("case"))
+            if "where" in msg:
+                w = msg["where"]
+                where[msg.get("case")] = (f"{w.get('phase')} {100 * w.get('porosity', 0):.2f} %"
+                                          f" (step {w.get('step', 0):,})")
+            else:
+                (ended if msg.get("end") else started).add(msg.get("case"))
             show()
 
     topic = f"ipsdem-sweep-{uuid.uuid4().hex}"
