@@ -275,6 +275,13 @@ class Phase(_Model):
     ``shear`` (a periodic layer between two rough plates: the servo holds the normal
     ``stress`` on the top plate, which moves along x at ``shear_velocity``, or is pulled
     at that velocity through a spring of ``load_stiffness``; 0 is a hold).
+
+    ``scaling`` sets how Z is chosen in this phase, where it has pressure solution on:
+    ``"fixed"`` (the configured ``pressure_solution.z``, or the real material's) or
+    ``"adaptive"`` (``[pressure_solution.adaptive]``); by default
+    ``pressure_solution.scaling``.  An adaptive hold of a gouge between fixed-Z slides
+    compacts it quasi-statically over hold times that a fixed Z would take millions of
+    steps for.
     """
 
     kind: Literal["load", "hold", "fixed", "move", "settle", "cycle", "shear"]
@@ -299,6 +306,7 @@ class Phase(_Model):
     shear_velocity: NonNegFloat | None = None  # shear: plate or load point velocity [m/s]
     load_stiffness: PositiveFloat | None = None  # shear: spring to the load point [N/m]
     plate_depth: PositiveFloat | None = None  # shear: glue spheres this near a plane [m]
+    scaling: Literal["fixed", "adaptive"] | None = None  # default pressure_solution.scaling
 
     @model_validator(mode="after")
     def _kind_needs(self):
@@ -337,6 +345,10 @@ class Phase(_Model):
             raise ValueError(f"'high' ({self.high}) must exceed 'low' ({self.low})")
         if k == "settle" and (self.gravity_value <= 0.0):
             raise ValueError("a 'settle' phase needs gravity > 0")
+        if self.scaling is not None and not self.pressure_solution:
+            raise ValueError(f"'scaling' ('{self.scaling}') chooses Z in a phase with pressure "
+                             "solution on, and this phase has it off (pressure_solution = "
+                             "false): leave it out, or turn pressure solution on")
         if self.until is not None and self.until.time_star is not None and \
                 not self.pressure_solution:
             raise ValueError("'until.time_star' counts the dimensionless time of pressure "
@@ -369,7 +381,7 @@ class Phase(_Model):
 #: than a servo one gives it, is the stress of its dimensionless units: scaling.Scaling)
 PHASE_COMMON = ("kind", "name", "until", "stress", "gravity", "damping", "friction",
                 "wall_friction", "normal_stiffness", "shear_stiffness", "pressure_solution",
-                "check_every")
+                "scaling", "check_every")
 #: and those that apply to its kind only (the others are ignored by that kind)
 PHASE_KEYS = {
     "load": ("approach",),
@@ -380,6 +392,11 @@ PHASE_KEYS = {
     "fixed": (),
     "shear": ("approach", "shear_velocity", "load_stiffness", "plate_depth"),
 }
+
+
+def phase_scaling(cfg: "Config", phase: Phase) -> str:
+    """How Z is chosen in ``phase``: its own ``scaling``, else the configuration's."""
+    return phase.scaling or cfg.pressure_solution.scaling
 
 
 def effective_phase(cfg: "Config", index: int) -> dict:
@@ -401,6 +418,7 @@ def effective_phase(cfg: "Config", index: int) -> dict:
         "normal_stiffness": contact.kn,
         "shear_stiffness": contact.ks,
         "tolerance": p.tolerance_value,
+        "scaling": phase_scaling(cfg, p) if p.pressure_solution else None,
     }
     dumped = p.model_dump(mode="json")
     out = {}
@@ -486,13 +504,25 @@ class Config(_Model):
                 raise ValueError(f"phase[{k}] is a 'shear' phase, which needs a laterally "
                                  "periodic domain (domain.lateral = 'periodic'), not a "
                                  f"'{self.domain.lateral}'")
-            if p.kind == "shear" and p.pressure_solution and \
-                    self.pressure_solution.scaling == "adaptive":
+            if p.kind == "shear" and p.pressure_solution and p.shear_velocity and \
+                    phase_scaling(self, p) == "adaptive":
+                where = ("scaling = 'adaptive'" if p.scaling else
+                         "pressure_solution.scaling = 'adaptive'")
                 raise ValueError(
-                    f"phase[{k}] shears with pressure solution under adaptive Z "
-                    "(pressure_solution.scaling = 'adaptive'): Z would change as the layer "
-                    "shears, and with it the velocity the shear stands for in real time; "
-                    "give pressure_solution.scaling = 'fixed' (with its z)")
+                    f"phase[{k}] shears with pressure solution under adaptive Z ({where}): Z "
+                    "would change as the layer shears, and with it the velocity the shear "
+                    "stands for in real time; give it a fixed Z (scaling = 'fixed', with "
+                    "pressure_solution.z); a hold (shear_velocity = 0) may be adaptive")
+        return self
+
+    @model_validator(mode="after")
+    def _phase_scaling(self):
+        ps = self.pressure_solution
+        for k, p in enumerate(self.phase):
+            if p.scaling == "fixed" and ps.z is None and ps.real is None:
+                raise ValueError(f"phase[{k}] has a fixed Z (scaling = 'fixed'), but none is "
+                                 "configured: give pressure_solution.z (model units) or a "
+                                 "[pressure_solution.real] table to derive it from")
         return self
 
     def to_toml(self) -> str:

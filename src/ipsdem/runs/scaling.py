@@ -62,7 +62,7 @@ class Scaling:
     phase's model, :func:`ipsdem.model.parameters.pack`) and the clocks of pressure solution."""
 
     _SAVED = ("z", "active", "sigma_ref", "time_star", "time_real", "phase_time_star",
-              "rate_per_z", "last_height")
+              "rate_per_z", "last_height", "adaptive")
 
     def __init__(self, cfg: Config, derived, state, model: Model, restore: dict | None = None):
         ps = cfg.pressure_solution
@@ -81,6 +81,12 @@ class Scaling:
         # the configured Z or the real material's (ipsdem.model.parameters.Model.from_config);
         # None: adaptive, chosen when pressure solution starts
         self.z = model.pressure_solution.z
+        #: the Z of a phase with a fixed Z (None: none configured; every such phase adapts)
+        self.z_fixed = model.pressure_solution.z
+        #: whether Z adapts in the phase in force (Phase.scaling, else the configuration's;
+        #: kept in checkpoints, and a checkpoint of before the phases' own scaling has the
+        #: configuration's, the only one there was)
+        self.adaptive = ps.scaling == "adaptive"
         self.active = False
         self.sigma_ref = float("nan")
         self.time_star = 0.0
@@ -113,10 +119,6 @@ class Scaling:
         base = ("time_star", "axial_strain_rate_star", "z_model")
         return base + (("time_real", "axial_strain_rate_real") if self.real else ())
 
-    @property
-    def adaptive(self) -> bool:
-        return self.cfg.scaling == "adaptive"
-
     def start_phase(self, phase: Phase, wall_stress: float, model: Model) -> None:
         """Start the clocks of ``phase`` (whose model ``model`` is packed in ``state.par``
         already) and, where it has pressure solution on, give the kernels its Z."""
@@ -129,9 +131,12 @@ class Scaling:
         st = self.state
         if not self.active:
             return
-        if self.z is None:
+        self.adaptive = (phase.scaling or self.cfg.scaling) == "adaptive"
+        if not self.adaptive:
+            self.z = self.z_fixed  # also after an adaptive phase
+        elif self.z is None:
             self.z = self.adaptive_target()
-        elif self.adaptive:
+        else:  # from the Z in force: down to the bound at once, up by max_change at most
             self.z = self.adaptive_update(self.z)
         st.par[P.PS_Z] = self.z
 
