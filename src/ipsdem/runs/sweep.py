@@ -46,8 +46,9 @@ from ipsdem.io.results import ResultsError, read_attrs, read_info
 from ipsdem.model.config import Config, ConfigError, loads_config, parse_config
 from ipsdem.runs.sweep_stop import clear_stop, request_stop, stop_file, worker_plugin
 
-__all__ = ["CaseResult", "SweepError", "SweepInterrupted", "expand", "local_cluster", "make_cases", "outcome_table",
-           "parse_vary", "plan_case", "run_case", "run_sweep", "sweep_command"]
+__all__ = ["CaseResult", "SweepError", "SweepInterrupted", "expand", "local_cluster",
+           "make_cases", "outcome_table", "parse_vary", "plan_case", "run_case", "run_sweep",
+           "sweep_command"]
 
 
 class SweepError(RuntimeError):
