@@ -14,9 +14,12 @@ dry layer only lets it come to rest: its gains are the reference of reloading al
 
 For each hold: its length, the porosity change over it, and the friction gain on reloading
 (``ipsdem.analysis.friction.holds``); ``beta`` (``healing_rate``) fitted to every sample's
-gains at once, and the gain's slope against the hold's compaction.
+gains at once, and the gain's slope against the hold's compaction.  ``--quasi-static``
+also runs the holds with pressure solution at a tenth of the target inertial number
+(``ps-slow``, about ten times the holds' steps).
 
     python studies/gouge_long_holds.py --seeds 1,2,3,4 --workers 2
+    python studies/gouge_long_holds.py --seeds 1,2 --quasi-static --workers 2
 
 Runs go to ``studies/runs/gouge_long_holds/`` (``-o``); running again continues them.
 About five minutes a run on one core.
@@ -43,14 +46,20 @@ from ipsdem.runs.sweep import run_sweep
 HOLDS_T_STAR = (2e-6, 2e-5, 2e-4, 2e-3)
 #: and without: model seconds
 HOLDS_DRY = (0.1, 1.0, 10.0, 100.0)
+#: the holds' target inertial number in the quasi-static check (adaptive Z's default 1e-4)
+SLOW = 1e-5
 
 
-def long_holds_config(seed: int, pressure_solution: bool) -> dict:
+def long_holds_config(seed: int, pressure_solution: bool,
+                      inertial_number: float | None = None) -> dict:
     """The gouge example for ``seed``, its holds replaced by :data:`HOLDS_T_STAR` at
-    adaptive Z (or :data:`HOLDS_DRY` without pressure solution)."""
+    adaptive Z (or :data:`HOLDS_DRY` without pressure solution); ``inertial_number`` the
+    holds' target (default adaptive Z's)."""
     cfg = tomllib.loads(resources.files("ipsdem").joinpath("examples", "gouge.toml")
                         .read_text())
     cfg["run"]["seed"] = seed
+    if inertial_number is not None:
+        cfg["pressure_solution"]["adaptive"] = {"inertial_number": inertial_number}
     cfg["run"]["threads"] = 1
     phases = [p for p in cfg["phase"] if not p["name"].startswith(("hold", "slide"))]
     slide = next(p for p in cfg["phase"] if p["name"] == "slide-1")
@@ -129,29 +138,35 @@ def main(argv=None) -> None:
     ap.add_argument("--seeds", default="1,2,3,4")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--analyse-only", action="store_true")
+    ap.add_argument("--quasi-static", action="store_true",
+                    help=f"also run the holds with pressure solution at a target inertial "
+                         f"number of {SLOW:g}, a tenth of adaptive Z's default (ps-slow)")
     ap.add_argument("-o", "--out",
                     default=str(Path(__file__).parent / "runs" / "gouge_long_holds"))
     args = ap.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",")]
     out = Path(args.out)
+    labels = ("ps", "dry") + (("ps-slow",) if args.quasi_static else ())
     if not args.analyse_only:
         cases = [(f"{label}_seed{seed}",
-                  parse_config(long_holds_config(seed, label == "ps")))
-                 for seed in seeds for label in ("ps", "dry")]
+                  parse_config(long_holds_config(seed, label != "dry",
+                                                 SLOW if label == "ps-slow" else None)))
+                 for seed in seeds for label in labels]
         for case in run_sweep(cases, out, workers=args.workers):
             print(case.name, case.status, case.detail or case.error or "")
     table = {}
-    for label in ("ps", "dry"):
+    for label in labels:
         rows = {}
         for seed in seeds:
             path = out / f"{label}_seed{seed}.h5"
             if path.exists() and ipsdem.read_results(path).status == "complete":
-                rows[str(seed)] = heals(path, label == "ps")
+                rows[str(seed)] = heals(path, label != "dry")
         if rows:
             table[label] = summarize(rows)
+    out.mkdir(parents=True, exist_ok=True)
     (out / "long_holds.json").write_text(json.dumps(table, indent=1))
     for label, row in table.items():
-        unit = "s real" if label == "ps" else "s model"
+        unit = "s model" if label == "dry" else "s real"
         print(f"\n{label}: {row['samples']} samples")
         print(f"| hold ({unit}) | compaction (points) | gain (mean +- standard error) |")
         print("|---|---|---|")
