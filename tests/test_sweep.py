@@ -23,6 +23,7 @@ from ipsdem.runs.sweep import (
     NOT_RUN,
     CaseResult,
     SweepError,
+    SweepInterrupted,
     dependency_order,
     expand,
     local_cluster,
@@ -305,6 +306,27 @@ def test_a_case_stops_at_the_stop_file_after_a_checkpoint_and_resumes(tmp_path, 
     table = outcome_table([CaseResult(name="a", action="run", status=INTERRUPTED,
                                       results=results)])
     assert "0 of 1 cases complete, 1 stopped" in table and "failed" not in table
+
+
+def test_a_stop_file_made_by_hand_stops_the_sweep_and_its_dependents(scheduler, tmp_path):
+    """``touch OUT/STOP`` on a cluster of one's own: the running case checkpoints and stops,
+    the case that starts from it does not start, and the sweep says it was stopped (not
+    failed) and removes the file."""
+    text = tiny(extra_phases=hold_phase(3_000_000, name="hold"))
+    cases = [("first", loads_config(text)),
+             ("second", loads_config(checkpoint_sample(tmp_path / "first.h5")
+                                     + hold_phase(100, name="more")))]
+    thread = _write_when(checkpoint_path(tmp_path / "first.h5"), stop_file(tmp_path))
+    with pytest.raises(SweepInterrupted) as stopped:
+        run_sweep(cases, tmp_path, scheduler=scheduler, progress=False,
+                  depends_on={"second": "first"})
+    thread.join()
+    got = {r.name: r for r in stopped.value.outcomes}
+    assert got["first"].status == got["second"].status == INTERRUPTED, got
+    assert got["second"].detail == "not started: the sweep was asked to stop"
+    assert ipsdem.read_results(tmp_path / "first.h5").status == "interrupted"
+    assert not (tmp_path / "second.h5").exists() and not stop_file(tmp_path).exists()
+    assert "2 stopped" in outcome_table(stopped.value.outcomes)
 
 
 @pytest.mark.slow

@@ -424,6 +424,10 @@ def run_case_after(name: str, config_toml: str, results: str, topic: str | None,
     (``dependencies``: their outcomes, which dask hands over when they are done); not run
     where one of them did not complete (its results are this one's input)."""
     for dep in dependencies:
+        if dep.get("status") == INTERRUPTED:
+            return {"name": name, "action": "none", "status": INTERRUPTED,
+                    "detail": "not started: the sweep was asked to stop", "error": None,
+                    "seconds": 0.0}
         if dep.get("status") != "complete":
             why = dep.get("error") or dep.get("status")
             return {"name": name, "action": "none", "status": NOT_RUN, "detail": "",
@@ -622,12 +626,14 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
 
     def collect() -> None:
         nonlocal failed
-        waiting = [fut for fut, (name, _) in futures.items() if name not in outcomes]
+        # by `finished`, set with the rest of a case's bookkeeping: a Ctrl-C between its
+        # outcome and that leaves it to the next call, which finds its future done
+        waiting = [fut for fut, (name, _) in futures.items() if name not in finished]
         for fut in as_completed(waiting, loop=client.loop):
             name, path = futures[fut]
             res = outcome(fut, name, path)
-            outcomes[name] = res
             with lock:
+                outcomes[name] = res
                 finished.add(name)
                 if not res.ok and res.status != INTERRUPTED:
                     failed += 1
@@ -635,7 +641,7 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
                 show(refresh=False)
                 bar.update(1)
 
-    try:
+    def submit() -> None:
         clear_stop(out_dir)  # an earlier sweep's request must not stop this one
         if any(thing is not client for thing in owned):  # a local cluster of our own
             try:
@@ -663,14 +669,21 @@ def run_sweep(cases: list[tuple[str, Config]], out_dir: str | Path, scheduler=No
             futures[fut] = (name, path)
         with lock:
             show()
+
+    stopped = False
+    try:
         try:
+            submit()
             collect()
         except KeyboardInterrupt:
+            stopped = True
             request_stop(out_dir)
             bar.write("stopping: each running case writes its checkpoint and stops "
                       "(Ctrl-C again to stop at once, losing what they ran since their last "
                       "checkpoint)", file=sys.stderr)
             collect()
+        if stopped or any(res.status == INTERRUPTED for res in outcomes.values()):
+            # stopped by Ctrl-C, or by a stop file made by hand
             clear_stop(out_dir)
             raise SweepInterrupted([outcomes[name] for name in names if name in outcomes])
     except BaseException as err:

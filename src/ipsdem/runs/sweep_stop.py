@@ -9,6 +9,10 @@ by hand (``touch OUT/STOP``) wherever the folder is seen.  The workers of a
 local cluster ignore SIGINT (:class:`IgnoreInterrupt`): a Ctrl-C in a terminal reaches
 every process of the foreground group, and the dask worker would die of it before its
 run could write a checkpoint.
+
+A sweep removes an old stop file as it starts.  On a cluster of one's own, a second Ctrl-C
+cancels the tasks, but a task already running goes on until it sees the stop file: wait
+for those to stop before running the same sweep again, or a case may run twice at once.
 """
 
 from __future__ import annotations
