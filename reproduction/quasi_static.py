@@ -66,14 +66,17 @@ def check_config(set_key: str, name: str) -> tuple[str, dict, float]:
 
 
 def star_curve(path: Path):
-    """rate* against porosity as the set's summary makes it (None: no such results)."""
+    """rate* against porosity as the set's summary makes it (None: no such results, or a
+    run that has not crept yet)."""
     if not path.exists():
         return None
     res = read_results(path)
-    try:
-        return res, rate_curve(res, "star", bins=RATE_STEP, window=RATE_WINDOW)
-    except ValueError:
-        return res, rate_curve(res, "star", bins=RATE_STEP)
+    for window in (RATE_WINDOW, None):  # unsmoothed where the curve is too short
+        try:
+            return res, rate_curve(res, "star", bins=RATE_STEP, window=window)
+        except ValueError:
+            continue
+    return None
 
 
 def _finite(x: float) -> float | None:

@@ -132,7 +132,9 @@ def summarize(set_dir, *, data: SetData | None = None, write: bool = True) -> di
     _early_note(data)
     summary = {
         "set": data.set, "title": data.title, "quick": data.quick,
-        "set_dir": str(data.set_dir), "ipsdem_version": __version__,
+        # the folder by name: the summary lies in it, and a path of the machine that
+        # wrote it would mean nothing on the next
+        "set_dir": Path(data.set_dir).name, "ipsdem_version": __version__,
         "generated": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "settings": set_settings(data), "runs": run_rows(data), "numbers": numbers,
         "details": details, "notes": list(dict.fromkeys(data.notes)), "method": METHOD,
