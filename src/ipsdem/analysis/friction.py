@@ -151,7 +151,12 @@ def velocity_steps(friction, velocity, fraction: float = 0.5,
     dependence that ``a - b`` measures (Marone 1998, section 3: ``a - b`` from steps between
     steady slides).  Same ``fraction`` and ``batches`` as :func:`steady_friction`.
     """
-    steady = steady_friction(friction, velocity, fraction, batches)
+    return steps_of(steady_friction(friction, velocity, fraction, batches), velocity)
+
+
+def steps_of(steady: list[Steady], velocity) -> list[Steady]:
+    """The velocity steps among ``steady``, the steady states :func:`steady_friction` found
+    in ``velocity`` (:func:`velocity_steps` without computing them again)."""
     return [s for s, step in zip(steady, follows_slide(velocity)) if step]
 
 

@@ -39,11 +39,11 @@ from ipsdem.analysis.friction import (
     Slope,
     Steady,
     a_minus_b,
-    follows_slide,
     healing_rate,
     holds,
     segments,
     steady_friction,
+    steps_of,
 )
 from ipsdem.analysis.shear_profile import (
     ShearBand,
@@ -324,7 +324,7 @@ def friction_figures(results, out_dir, *, fraction: float = 0.5, batches: int = 
                                              porosity=_get(results, "porosity")),
                         out_dir, NAMES[0])
     steady = steady_friction(mu, v, fraction, batches) if v is not None else []
-    steps = [s for s, step in zip(steady, follows_slide(v)) if step] if v is not None else []
+    steps = steps_of(steady, v) if v is not None else []
     paths += save_figure(plot_steady_friction(steady, steps=steps), out_dir, NAMES[1])
     heals = holds(t, mu, v, fraction) if v is not None else []
     paths += save_figure(plot_healing(heals), out_dir, NAMES[2])
