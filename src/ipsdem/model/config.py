@@ -394,9 +394,10 @@ PHASE_KEYS = {
 }
 
 
-def phase_scaling(cfg: "Config", phase: Phase) -> str:
-    """How Z is chosen in ``phase``: its own ``scaling``, else the configuration's."""
-    return phase.scaling or cfg.pressure_solution.scaling
+def phase_scaling(phase: Phase, pressure_solution: "PressureSolution") -> str:
+    """How Z is chosen in ``phase``: its own ``scaling``, else the configuration's
+    (``pressure_solution``, its ``[pressure_solution]`` table)."""
+    return phase.scaling or pressure_solution.scaling
 
 
 def effective_phase(cfg: "Config", index: int) -> dict:
@@ -418,7 +419,7 @@ def effective_phase(cfg: "Config", index: int) -> dict:
         "normal_stiffness": contact.kn,
         "shear_stiffness": contact.ks,
         "tolerance": p.tolerance_value,
-        "scaling": phase_scaling(cfg, p) if p.pressure_solution else None,
+        "scaling": phase_scaling(p, cfg.pressure_solution) if p.pressure_solution else None,
     }
     dumped = p.model_dump(mode="json")
     out = {}
@@ -505,7 +506,7 @@ class Config(_Model):
                                  "periodic domain (domain.lateral = 'periodic'), not a "
                                  f"'{self.domain.lateral}'")
             if p.kind == "shear" and p.pressure_solution and p.shear_velocity and \
-                    phase_scaling(self, p) == "adaptive":
+                    phase_scaling(p, self.pressure_solution) == "adaptive":
                 where = ("scaling = 'adaptive'" if p.scaling else
                          "pressure_solution.scaling = 'adaptive'")
                 raise ValueError(

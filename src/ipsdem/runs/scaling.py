@@ -51,7 +51,7 @@ import math
 import numpy as np
 
 from ipsdem.engine import params as P
-from ipsdem.model.config import Config, Phase
+from ipsdem.model.config import Config, Phase, phase_scaling
 from ipsdem.model.kinetics import length_exponent, rate_star, time_star
 from ipsdem.model.parameters import Law, Model
 from ipsdem.runs.observables import height as sample_height
@@ -131,7 +131,7 @@ class Scaling:
         st = self.state
         if not self.active:
             return
-        self.adaptive = (phase.scaling or self.cfg.scaling) == "adaptive"
+        self.adaptive = phase_scaling(phase, self.cfg) == "adaptive"
         if not self.adaptive:
             self.z = self.z_fixed  # also after an adaptive phase
         elif self.z is None:
