@@ -302,21 +302,9 @@ def plan_case(results: str | Path, cfg: Config) -> tuple[str, str]:
     return "run", f"{res.get('status', 'unknown')} without a usable checkpoint; restarted"
 
 
-def _announce(topic: str | None, name: str, end: bool = False) -> None:
-    """Tell the sweep's client that a case started (or ended) on this worker."""
-    if topic is None:
-        return
-    try:
-        from distributed import get_worker
-
-        get_worker().log_event(topic, {"case": name, "end": end})
-    except Exception:  # not on a worker, or an old scheduler: progress only
-        pass
-
-
-def _reporter(topic: str | None, name: str):
-    """Where the case's run stands, sent to the sweep's client every so often (None: not
-    on a worker, or no progress wanted)."""
+def _to_client(topic: str | None, name: str):
+    """A function that sends the sweep's client a message about case ``name`` from this
+    worker (None: no progress wanted, or not on a worker)."""
     if topic is None:
         return None
     try:
@@ -325,7 +313,25 @@ def _reporter(topic: str | None, name: str):
         worker = get_worker()
     except Exception:  # noqa: BLE001 - not on a worker
         return None
-    return lambda where: worker.log_event(topic, {"case": name, "where": where})
+    return lambda **msg: worker.log_event(topic, {"case": name} | msg)
+
+
+def _announce(topic: str | None, name: str, end: bool = False) -> None:
+    """Tell the sweep's client that a case started (or ended) on this worker."""
+    send = _to_client(topic, name)
+    if send is None:
+        return
+    try:
+        send(end=end)
+    except Exception:  # noqa: BLE001 - an old scheduler: progress only
+        pass
+
+
+def _reporter(topic: str | None, name: str):
+    """Where the case's run stands, sent to the sweep's client every so often (None: not
+    on a worker, or no progress wanted)."""
+    send = _to_client(topic, name)
+    return None if send is None else (lambda where: send(where=where))
 
 
 def _error_message(err: BaseException, results: Path) -> str:
