@@ -86,11 +86,11 @@ def heals(path: Path, pressure_solution: bool) -> list[dict]:
     """Each hold of a run: its length (real seconds with pressure solution, model seconds
     without), the porosity change over it and the friction gain after it."""
     res = ipsdem.read_results(path)
-    shearing = np.asarray(res["phase"]) >= 2  # settle and load come first
-    clock = res["time_real"] if pressure_solution else res["time"]
-    found = holds(clock[shearing], res["friction"][shearing], res["load_velocity"][shearing])
     phase = np.asarray(res["phase"])
     porosity = np.asarray(res["porosity"])
+    shearing = phase >= 2  # settle and load come first
+    clock = res["time_real"] if pressure_solution else res["time"]
+    found = holds(clock[shearing], res["friction"][shearing], res["load_velocity"][shearing])
     names = res.phase_names
     out = []
     for k, heal in enumerate(found):
