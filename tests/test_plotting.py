@@ -240,6 +240,30 @@ def test_set_b_with_another_exponent(tmp_path):
     assert got["friction_ratio"]["value"] == pytest.approx(2.0, rel=3e-3)
 
 
+def test_the_friction_ratio_and_its_standard_error_over_the_stresses():
+    """Per stress the mean log rate of each friction's samples; the ratio is the geometric
+    mean over the stresses, its error from their scatter."""
+    from types import SimpleNamespace
+
+    from ipsdem.experiments.set_b import _friction_ratio
+
+    def run(stress, rate):
+        return SimpleNamespace(param=lambda key: {"stress": stress}[key],
+                               rate_per_z=lambda p: rate)
+
+    # two samples at each stress of friction 0.01 (geometric mean 6, 9, 13.5), one of 0.6
+    lo = [run(s, r) for s, pair in ((1e5, (4.0, 9.0)), (1e6, (9.0, 9.0)), (3e5, (9.0, 20.25)))
+          for r in pair]
+    hi = [run(1e5, 3.0), run(1e6, 3.0), run(3e5, 3.0), run(2e5, 1.0)]  # 2e5: no partner
+    n, details = _friction_ratio(SimpleNamespace(set="B"), {0.01: lo, 0.6: hi}, "stress",
+                                 0.305, "", 0.305)
+    d = np.log([2.0, 3.0, 4.5])
+    assert details["ratios"] == pytest.approx([2.0, 4.5, 3.0])  # by stress, ascending
+    assert n["value"] == pytest.approx(3.0)
+    assert n["stderr"] == pytest.approx(3.0 * d.std(ddof=1) / math.sqrt(3))
+    assert "over 3 stress values" in n["label"]
+
+
 def test_set_c_recovers_the_grain_size_exponent(sets):
     got = numbers(summarize(sets["C"]))
     for mu in ("0.01", "0.6"):

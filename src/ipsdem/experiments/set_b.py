@@ -42,21 +42,30 @@ def _exponent(group, xkey: str, p: float, note: str) -> tuple[np.ndarray, np.nda
 
 def _friction_ratio(data: SetData, by_mu: dict, xkey: str, p: float, note: str,
                     target: float) -> tuple[dict, dict]:
-    """The rate ratio of the lowest to the highest friction at equal ``params[xkey]``:
-    ``exp(mean(log(ratio)))``, the geometric mean over the values of ``xkey`` both
-    frictions ran (derived)."""
+    """The rate ratio of the lowest to the highest friction at equal ``params[xkey]``.
+
+    At each value of ``xkey`` both frictions ran, ``d = mean(log rate_lo) - mean(log
+    rate_hi)`` over each friction's samples there; the ratio is ``exp(mean(d))``, the
+    geometric mean over the values (equal to that over every pair of runs at equal
+    ``xkey`` when each value has the same samples), and its standard error
+    ``ratio * sd(d) / sqrt(len(d))`` from the scatter between values (derived).
+    """
     mus = list(by_mu)
     lo_mu, hi_mu = mus[0], mus[-1]
-    pairs = []
+    diffs = []
     if math.isfinite(p):
-        for a in by_mu[lo_mu]:
-            for b in by_mu[hi_mu]:
-                if a.param(xkey) == b.param(xkey):
-                    pairs.append(a.rate_per_z(p) / b.rate_per_z(p))
-    pairs = np.asarray(pairs, dtype=float)
-    ratio = float(np.exp(np.mean(np.log(pairs)))) if pairs.size and np.all(
-        np.isfinite(pairs)) and np.all(pairs > 0) else math.nan
-    if math.isfinite(p) and not pairs.size:
+        lo, hi = group_by(by_mu[lo_mu], xkey), group_by(by_mu[hi_mu], xkey)
+        for x in sorted(lo.keys() & hi.keys()):
+            a = np.log([r.rate_per_z(p) for r in lo[x]])
+            b = np.log([r.rate_per_z(p) for r in hi[x]])
+            diffs.append(float(np.mean(a) - np.mean(b)))
+    diffs = np.asarray(diffs, dtype=float)
+    ratio = stderr = math.nan
+    if diffs.size and np.all(np.isfinite(diffs)):
+        ratio = float(np.exp(diffs.mean()))
+        if diffs.size > 1:
+            stderr = ratio * float(diffs.std(ddof=1)) / math.sqrt(diffs.size)
+    if math.isfinite(p) and not diffs.size:
         note = (note + "; " if note else "") + f"no {xkey} common to both frictions"
     paper_ratio = PAPER[data.set].get("friction_ratio")
     if paper_ratio is not None:
@@ -65,9 +74,10 @@ def _friction_ratio(data: SetData, by_mu: dict, xkey: str, p: float, note: str,
                                                 "approximate")
     n = number("friction_ratio",
                f"rate ratio friction {fmt(lo_mu)} / {fmt(hi_mu)} (geometric mean "
-               f"over {pairs.size} {xkey} values)", ratio, paper_ratio, porosity=p,
-               paper_porosity=target, note=note)
-    return n, {"porosity": p, "ratios": pairs.tolist()}
+               f"over {diffs.size} {xkey} values)", ratio, paper_ratio, porosity=p,
+               paper_porosity=target, stderr=None if math.isnan(stderr) else stderr,
+               note=note)
+    return n, {"porosity": p, "ratios": np.exp(diffs).tolist()}
 
 
 def exponent_numbers(data: SetData, xkey: str, xname: str, paper_value, paper_stderr,
