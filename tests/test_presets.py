@@ -138,26 +138,52 @@ def test_full_size_sets_run_two_samples_of_b_and_of_es_ends_and_keep_small_files
 def test_a_sets_manifest_keeps_each_runs_wall_time_when_run_again(tmp_path):
     """A run's wall time comes from its results file; a run found complete without one
     keeps the earlier manifest's figure, not the seconds it took to skip it."""
+    from types import SimpleNamespace
+
     import h5py
 
-    from ipsdem.experiments.paper import _recorded, _wall
+    from ipsdem.experiments.paper import _entry, _recorded, _wall
     from ipsdem.runs.sweep import CaseResult
 
+    run = SimpleNamespace(name="r", params={"seed": 1})
     path = tmp_path / "r.h5"
     with h5py.File(path, "w") as h5:
         h5.create_dataset("timeseries/step", data=[0, 100, 250])
         h5.attrs["wall_seconds"] = 123.5
     skip = CaseResult(name="r", action="skip", status="complete", results=path, seconds=0.01)
     assert _recorded(path) == (250, 123.5)
-    assert _wall(_recorded(path)[1], skip, 99.0) == 123.5
+    line = _entry(run, tmp_path, "complete", None, _wall(skip, 99.0))
+    assert (line["wall_seconds"], line["steps"], line["results"]) == (123.5, 250, "r.h5")
     with h5py.File(path, "w") as h5:
         h5.create_dataset("timeseries/step", data=[0, 100, 250])
         h5.attrs["status"] = "complete"
     assert _recorded(path) == (250, None)
-    assert _wall(_recorded(path)[1], skip, 99.0) == 99.0
+    assert _entry(run, tmp_path, "complete", None, _wall(skip, 99.0))["wall_seconds"] == 99.0
     ran = CaseResult(name="r", action="run", status="complete", results=path, seconds=42.0)
-    assert _wall(_recorded(path)[1], ran, 99.0) == 42.0
+    assert _entry(run, tmp_path, "complete", None, _wall(ran, 99.0))["wall_seconds"] == 42.0
     assert _recorded(tmp_path / "missing.h5") == (None, None)
+
+
+def test_an_unfinished_sets_provisional_manifest_lists_its_complete_runs(tmp_path):
+    """Only the runs whose results file is complete; the planned count beside them."""
+    import h5py
+
+    from ipsdem.experiments.paper import provisional_manifest
+
+    p = plan("B", quick=True)
+    done, running = p.runs[0], p.runs[1]
+    for r, status in ((done, "complete"), (running, "running")):
+        with h5py.File(tmp_path / f"{r.name}.h5", "w") as h5:
+            h5.create_dataset("timeseries/step", data=[0, 500])
+            h5.attrs.update(status=status, wall_seconds=7.0)
+    m = provisional_manifest(p, tmp_path)
+    assert [e["name"] for e in m["runs"]] == [done.name]
+    assert m["runs"][0]["params"] == done.params
+    assert (m["runs"][0]["status"], m["runs"][0]["steps"], m["runs"][0]["wall_seconds"]) \
+        == ("complete", 500, 7.0)
+    assert m["provisional"] == {"complete": 1, "planned": len(p.runs)}
+    assert (m["set"], m["quick"]) == ("B", True)
+    assert not (tmp_path / "manifest.json").exists()
 
 
 def shrink(p, count):

@@ -10,20 +10,34 @@ from pathlib import Path
 import pytest
 
 from ipsdem.experiments.report import write_report
-from ipsdem.experiments.summary import summarize
+from ipsdem.experiments.summary import load_set, summarize
 
 ROOT = Path(__file__).resolve().parents[1] / "reproduction"
 TABLE = ROOT / "table.json"
 SETS = json.loads(TABLE.read_text())["sets"] if TABLE.exists() else []
 
 
-@pytest.mark.skipif(not SETS, reason="no finished set in the record yet")
+def _table():
+    sys.path.insert(0, str(ROOT))
+    try:
+        import table
+    finally:
+        sys.path.remove(str(ROOT))
+    return table
+
+
+@pytest.mark.skipif(not SETS, reason="no set in the record has a complete run yet")
 @pytest.mark.parametrize("entry", SETS, ids=[s["set"] for s in SETS])
 def test_the_record_gives_its_tables_numbers(entry, tmp_path):
+    """A finished set's numbers from its manifest, an unfinished one's from its complete
+    runs alone; a finished set's report builds."""
     # a copy: the report writes the summary and figures into the set's folder
     set_dir = Path(shutil.copytree(ROOT / entry["set"], tmp_path / entry["set"],
                                    ignore=shutil.ignore_patterns("*.checkpoint.h5")))
-    got = {n["key"]: n for n in summarize(set_dir, write=False)["numbers"]}
+    manifest = _table().manifest_of(set_dir)
+    assert (manifest is not None) == entry["provisional"]
+    data = load_set(set_dir, manifest)
+    got = {n["key"]: n for n in summarize(set_dir, data=data, write=False)["numbers"]}
     for n in entry["numbers"]:
         value = got[n["key"]]["value"]
         if n["value"] is None:
@@ -32,17 +46,16 @@ def test_the_record_gives_its_tables_numbers(entry, tmp_path):
             assert value == pytest.approx(n["value"], rel=1e-9, abs=1e-12), n["key"]
         if n["stderr"] is not None:
             assert got[n["key"]]["stderr"] == pytest.approx(n["stderr"], rel=1e-9)
-    page = write_report([set_dir], tmp_path / "report.html")
-    assert page.stat().st_size > 1000
+    if manifest is None:
+        page = write_report([set_dir], tmp_path / "report.html")
+        assert page.stat().st_size > 1000
+    else:
+        assert entry["complete"] == len(manifest["runs"]) < entry["runs"]
 
 
 def test_the_readme_shows_the_table():
     """table.py writes README.md's table from table.json (they cannot drift apart)."""
-    sys.path.insert(0, str(ROOT))
-    try:
-        import table
-    finally:
-        sys.path.remove(str(ROOT))
+    table = _table()
     text = (ROOT / "README.md").read_text()
     if SETS:
         assert table.markdown(json.loads(TABLE.read_text())) in text

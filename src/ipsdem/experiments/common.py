@@ -233,13 +233,16 @@ def _load_run(set_dir: Path, entry: dict) -> RunData:
     return run
 
 
-def load_set(set_dir) -> SetData:
-    """Read ``set_dir/manifest.json`` and every run's results (missing ones noted)."""
+def load_set(set_dir, manifest: dict | None = None) -> SetData:
+    """Read ``set_dir/manifest.json`` (or the ``manifest`` given, such as an unfinished
+    set's :func:`ipsdem.experiments.paper.provisional_manifest`) and every run's results
+    (missing ones noted)."""
     set_dir = Path(set_dir)
-    manifest_path = set_dir / "manifest.json"
-    if not manifest_path.exists():
-        raise FileNotFoundError(f"{manifest_path} does not exist (not a set directory)")
-    manifest = json.loads(manifest_path.read_text())
+    if manifest is None:
+        manifest_path = set_dir / "manifest.json"
+        if not manifest_path.exists():
+            raise FileNotFoundError(f"{manifest_path} does not exist (not a set directory)")
+        manifest = json.loads(manifest_path.read_text())
     name = str(manifest.get("set", "?")).upper()
     data = SetData(set_dir=set_dir, manifest=manifest, set=name,
                    title=str(manifest.get("title", f"Set {name}")),
@@ -285,7 +288,7 @@ def pick_porosity(target: float, runs, what: str = "the runs") -> tuple[float, s
 
 def number(key: str, label: str, value, paper=None, *, unit: str = "", stderr=None,
            paper_stderr=None, porosity=None, paper_porosity=None, reference=None,
-           reference_label: str = "", note: str = "") -> dict:
+           reference_label: str = "", note: str = "", paper_says: str = "") -> dict:
     """One summary entry; the differences are ``value - paper`` and that over ``|paper|``."""
     value = math.nan if value is None else float(value)
     abs_diff = rel_diff = None
@@ -295,7 +298,7 @@ def number(key: str, label: str, value, paper=None, *, unit: str = "", stderr=No
     notes = [note] if note else []
     if not math.isfinite(value) and not note:
         notes.append("could not be computed")
-    if paper is None and not note:
+    if paper is None and not note and not paper_says:
         notes.append("the paper gives no number for this")
     return {"key": key, "label": label, "unit": unit, "value": value,
             "stderr": None if stderr is None else float(stderr),
@@ -305,7 +308,8 @@ def number(key: str, label: str, value, paper=None, *, unit: str = "", stderr=No
             "porosity": None if porosity is None else float(porosity),
             "paper_porosity": None if paper_porosity is None else float(paper_porosity),
             "reference": None if reference is None else float(reference),
-            "reference_label": reference_label, "note": "; ".join(notes)}
+            "reference_label": reference_label, "paper_says": paper_says,
+            "note": "; ".join(notes)}
 
 
 def group_by(runs, key: str) -> dict:

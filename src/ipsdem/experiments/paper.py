@@ -63,11 +63,9 @@ def _earlier_walls(out_dir: Path) -> dict:
         return {}
 
 
-def _wall(recorded: float | None, res, earlier: float | None) -> float:
-    """A run's wall time over all its calls: the one its results file recorded, else an
-    earlier manifest's where this call only found it complete, else this call's."""
-    if recorded is not None:
-        return recorded
+def _wall(res, earlier: float | None) -> float:
+    """A run's wall time where its results file recorded none: an earlier manifest's
+    where this call only found it complete, else this call's."""
     if res is None:
         return 0.0
     if res.action == "skip" and earlier:
@@ -75,12 +73,56 @@ def _wall(recorded: float | None, res, earlier: float | None) -> float:
     return res.seconds
 
 
+def _entry(r, out_dir: Path, status: str, error, wall: float) -> dict:
+    """One run's line of the manifest; its wall time over all its calls is the one its
+    results file recorded, else ``wall``."""
+    results = out_dir / f"{r.name}.h5"
+    steps, recorded = _recorded(results)
+    return {"name": r.name, "results": results.name, "params": r.params, "status": status,
+            "error": error, "wall_seconds": recorded if recorded is not None else wall,
+            "steps": steps}
+
+
+def set_manifest(p: SetPlan, out_dir: Path, outcomes: dict, earlier: dict) -> dict:
+    """The manifest of a set whose sweep has ended: each run's parameters, outcome
+    (``outcomes``: the sweep's results by name) and cost."""
+    from ipsdem.runs.sweep import NOT_RUN
+
+    runs = []
+    for r in p.runs:
+        res = outcomes.get(r.name)
+        status = ("not run (its sample failed)" if res is None or res.status == NOT_RUN
+                  else res.status)
+        runs.append(_entry(r, out_dir, status, res.error if res is not None else None,
+                           _wall(res, earlier.get(r.name))))
+    return {"set": p.key, "quick": p.quick, "title": p.title, "runs": runs,
+            "real": p.real, "written": time.strftime("%Y-%m-%d %H:%M:%S")}
+
+
+def provisional_manifest(p: SetPlan, out_dir: Path) -> dict:
+    """The manifest of an unfinished set, to read its numbers before it finishes: only
+    the runs whose results file is complete, and ``provisional`` (how many of the set's
+    runs that is).  Nothing is run or written."""
+    from ipsdem.io.results import ResultsError, read_info
+
+    runs = []
+    for r in p.runs:
+        try:
+            status = read_info(out_dir / f"{r.name}.h5").status
+        except ResultsError:  # not started
+            continue
+        if status == "complete":
+            runs.append(_entry(r, out_dir, status, None, 0.0))
+    return {"set": p.key, "quick": p.quick, "title": p.title, "runs": runs, "real": p.real,
+            "provisional": {"complete": len(runs), "planned": len(p.runs)}}
+
+
 def run_set(p: SetPlan, out_dir: Path, scheduler=None, workers=None,
             progress: bool = True) -> dict:
     """Run the set's runs, each that starts from another's results once that one has
     finished (one sweep: :func:`ipsdem.runs.sweep.run_sweep` with ``depends_on``); write and
     return the manifest."""
-    from ipsdem.runs.sweep import NOT_RUN, run_sweep
+    from ipsdem.runs.sweep import run_sweep
 
     out_dir.mkdir(parents=True, exist_ok=True)
     write_configs(p, out_dir)
@@ -92,23 +134,7 @@ def run_set(p: SetPlan, out_dir: Path, scheduler=None, workers=None,
     outcomes = {res.name: res for res in run_sweep(cases, out_dir, scheduler=scheduler,
                                                    workers=workers, progress=progress,
                                                    depends_on=depends)}
-    runs = []
-    for r in p.runs:
-        res = outcomes.get(r.name)
-        results = out_dir / f"{r.name}.h5"
-        steps, wall = _recorded(results)
-        runs.append({
-            "name": r.name,
-            "results": results.name,
-            "params": r.params,
-            "status": ("not run (its sample failed)" if res is None or res.status == NOT_RUN
-                       else res.status),
-            "error": res.error if res is not None else None,
-            "wall_seconds": _wall(wall, res, earlier.get(r.name)),
-            "steps": steps,
-        })
-    manifest = {"set": p.key, "quick": p.quick, "title": p.title, "runs": runs,
-                "real": p.real, "written": time.strftime("%Y-%m-%d %H:%M:%S")}
+    manifest = set_manifest(p, out_dir, outcomes, earlier)
     (out_dir / "manifest.json").write_text(json.dumps(manifest, indent=2))
     return manifest
 

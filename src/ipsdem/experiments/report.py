@@ -75,7 +75,7 @@ def _value(n: dict) -> str:
 
 def _paper(n: dict) -> str:
     if n.get("paper") is None:
-        return "&ndash;"
+        return html.escape(n.get("paper_says") or "") or "&ndash;"
     if _is_porosity(n):
         return _pct(n["paper"], 2)
     v = _num(n["paper"])

@@ -286,12 +286,11 @@ def _pdf_numbers(cv, run: RunData) -> tuple[list, dict]:
             if len(have) >= 2 else "")
     out = [number(f"pdf_mean_ratio_cv={fmt(cv)}",
                   f"mean particle stress, ratio{span}, cv {fmt(cv)}", m, None,
-                  porosity=porosity,
-                  note=(note + "; " if note else "") + "the paper: falls (< 1)"),
+                  porosity=porosity, note=note, paper_says="falls (< 1)"),
            number(f"pdf_width_ratio_cv={fmt(cv)}",
                   f"relative width (std/mean) of particle stress, ratio{span}, "
-                  f"cv {fmt(cv)}", w, None, porosity=porosity,
-                  note=(note + "; " if note else "") + "the paper: narrows (< 1)")]
+                  f"cv {fmt(cv)}", w, None, porosity=porosity, note=note,
+                  paper_says="narrows (< 1)")]
     return out, details
 
 

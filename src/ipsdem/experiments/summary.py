@@ -15,7 +15,8 @@ writes ``summary.json`` beside the manifest.  Every number is a dict::
      "stderr", "paper", "paper_stderr",
      "abs_diff" (value - paper), "rel_diff" ((value - paper) / |paper|),
      "porosity" (where it was taken), "paper_porosity", "reference",
-     "reference_label", "note"}
+     "reference_label", "paper_says" (the paper's words where it gives no number,
+     such as "falls (< 1)"), "note"}
 
 A number that cannot be computed (a run that did not reach the porosity,
 too few runs, a missing file) is NaN in the returned dict and ``null`` in
