@@ -17,13 +17,19 @@ TABLE = ROOT / "table.json"
 SETS = json.loads(TABLE.read_text())["sets"] if TABLE.exists() else []
 
 
-def _table():
+def _script(name: str):
+    """One of the record's scripts (reproduction/NAME.py), imported."""
+    import importlib
+
     sys.path.insert(0, str(ROOT))
     try:
-        import table
+        return importlib.import_module(name)
     finally:
         sys.path.remove(str(ROOT))
-    return table
+
+
+def _table():
+    return _script("table")
 
 
 @pytest.mark.skipif(not SETS, reason="no set in the record has a complete run yet")
@@ -67,11 +73,7 @@ def test_tidy_keeps_the_checkpoints_that_runs_start_from(tmp_path):
     """A complete run's checkpoint goes, unless another run's sample is that checkpoint."""
     import h5py
 
-    sys.path.insert(0, str(ROOT))
-    try:
-        import tidy
-    finally:
-        sys.path.remove(str(ROOT))
+    tidy = _script("tidy")
     d = tmp_path / "D"
     (d / "configs").mkdir(parents=True)
     (d / "configs" / "D_friction=1.toml").write_text(
@@ -87,12 +89,7 @@ def test_tidy_keeps_the_checkpoints_that_runs_start_from(tmp_path):
 
 
 def _quasi_static():
-    sys.path.insert(0, str(ROOT))
-    try:
-        import quasi_static
-    finally:
-        sys.path.remove(str(ROOT))
-    return quasi_static
+    return _script("quasi_static")
 
 
 QS_TABLE = ROOT / "quasi_static" / "quasi_static.json"
