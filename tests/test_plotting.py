@@ -294,7 +294,23 @@ def test_set_e_crossovers_and_stress_distributions(sets):
     for cv in ("0", "0.2", "0.4"):
         assert got[f"pdf_mean_ratio_cv={cv}"]["value"] < 1
         assert got[f"pdf_width_ratio_cv={cv}"]["value"] < 1
+        assert got[f"pdf_spread_ratio_cv={cv}"]["value"] < 1
         assert "20 %" in s["details"]["stress_pdf"][cv]["note"]  # no snapshot at 20 %
+
+
+def test_the_robust_width_of_the_stress_distribution_ignores_one_outlier():
+    """Interquartile range over median: 2 * 0.6745 sigma for a normal distribution of
+    mean 1; one particle at 22 times the mean moves the std, hardly the quartiles."""
+    from ipsdem.experiments.set_e import _spread
+
+    rng = np.random.default_rng(3)
+    s = rng.normal(1.0, 0.2, 200_000)
+    assert _spread(s) == pytest.approx(2 * 0.67449 * 0.2, rel=1e-2)
+    narrower = rng.normal(1.0, 0.17, 10_000)
+    wide = rng.normal(1.0, 0.2, 10_000)
+    spiked = np.append(narrower, 22.0)
+    assert spiked.std() / spiked.mean() > wide.std() / wide.mean()  # std/mean: wider
+    assert _spread(spiked) / _spread(wide) == pytest.approx(0.85, abs=0.03)
 
 
 def test_set_d_with_several_samples_gives_their_mean_and_standard_error(tmp_path):

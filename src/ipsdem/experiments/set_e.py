@@ -262,13 +262,24 @@ def set_stress_pdfs(run: RunData, targets=PDF_POROSITIES, bins=40, tol: float = 
     return out, note
 
 
+def _spread(values: np.ndarray) -> float:
+    """The robust relative width of a distribution: interquartile range over median
+    (derived; one particle whose fresh contact has a tiny area can reach 20 times the
+    mean stress and dominate the standard deviation, not the quartiles)."""
+    q1, q2, q3 = np.percentile(values, [25.0, 50.0, 75.0])
+    return float((q3 - q1) / q2)
+
+
 def _pdf_numbers(cv, run: RunData) -> tuple[list, dict]:
-    """The ratios of the mean and relative width of the particle stress from the first to
-    the last snapshot porosity of one distribution: ``(numbers, details)``."""
+    """The ratios of the mean and relative width (std/mean, and interquartile range over
+    median) of the particle stress from the first to the last snapshot porosity of one
+    distribution: ``(numbers, details)``."""
     pdfs, note = set_stress_pdfs(run)
     stats = {f"{t:.4f}": (None if pdf is None else
                           {"mean": float(pdf.values.mean()),
                            "cv": float(pdf.values.std() / pdf.values.mean()),
+                           "iqr_over_median": _spread(pdf.values),
+                           "max_over_mean": float(pdf.values.max() / pdf.values.mean()),
                            "particles": int(pdf.values.size)})
              for t, pdf in pdfs.items()}
     details = {"stats": stats, "note": note}
@@ -277,9 +288,10 @@ def _pdf_numbers(cv, run: RunData) -> tuple[list, dict]:
         (_, p0), (t1, p1) = have[0], have[-1]
         m = float(p1.values.mean() / p0.values.mean())
         w = float((p1.values.std() / p1.values.mean()) / (p0.values.std() / p0.values.mean()))
+        q = _spread(p1.values) / _spread(p0.values)
         porosity = t1
     else:
-        m = w = math.nan
+        m = w = q = math.nan
         porosity = None
         note = (note + "; " if note else "") + "fewer than two snapshot porosities"
     span = (f" from {100 * have[0][0]:.1f} to {100 * have[-1][0]:.1f} %"
@@ -290,6 +302,10 @@ def _pdf_numbers(cv, run: RunData) -> tuple[list, dict]:
            number(f"pdf_width_ratio_cv={fmt(cv)}",
                   f"relative width (std/mean) of particle stress, ratio{span}, "
                   f"cv {fmt(cv)}", w, None, porosity=porosity, note=note,
+                  paper_says="narrows (< 1)"),
+           number(f"pdf_spread_ratio_cv={fmt(cv)}",
+                  f"interquartile range / median of particle stress, ratio{span}, "
+                  f"cv {fmt(cv)}", q, None, porosity=porosity, note=note,
                   paper_says="narrows (< 1)")]
     return out, details
 
