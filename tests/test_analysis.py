@@ -285,6 +285,22 @@ def test_particle_stresses_by_hand(rng):
     np.testing.assert_allclose(s, expect, rtol=1e-12)
 
 
+def test_omega_terms_by_hand_and_the_share_of_the_largest(rng):
+    """omega's terms are Fn,z / A^2 of the loaded contacts; their mean is the omega the
+    run records; the share of the largest is 1 for one term and k/n for equal ones."""
+    from ipsdem.analysis.statistics import largest_share, omega_terms
+
+    snap = random_snapshot(rng, n=50, nc=60)
+    w = omega_terms(snap)
+    expect = [abs(f[2]) / a ** 2 for f, a in zip(snap["normal_force"], snap["contact_area"])
+              if np.any(f != 0)]
+    np.testing.assert_allclose(w, expect, rtol=1e-12)
+    assert largest_share(np.ones(40), 10) == pytest.approx(0.25)
+    assert largest_share(np.append(np.ones(999), 1e6), 1) == pytest.approx(1e6 / (1e6 + 999))
+    assert largest_share([3.0, 1.0], 10) == 1.0
+    assert math.isnan(largest_share([], 10))
+
+
 def test_particle_stress_pdf_normalised_with_mean_one(rng):
     snap = random_snapshot(rng)
     pdf = particle_stress_pdf(snap, bins=40)

@@ -60,6 +60,28 @@ def particle_stresses(snapshot) -> np.ndarray:
     return stress[count > 0]
 
 
+def omega_terms(snapshot) -> np.ndarray:
+    """``Fn,z / A^2`` [Pa m^-2] of each load-bearing contact of a snapshot, (Nc,): the
+    terms whose mean is ``omega`` (docs/model.md 8.3, recon).  ``snapshot`` as in
+    :func:`particle_stresses`."""
+    _, _, _, fn, area = _stress_arrays(snapshot)
+    fn, area = np.asarray(fn, dtype=float), np.asarray(area, dtype=float)
+    loaded = (np.einsum("ij,ij->i", fn, fn) > 0.0) & (area > 0.0)
+    return np.abs(fn[loaded, 2]) / area[loaded] ** 2
+
+
+def largest_share(values, count: int = 10) -> float:
+    """The fraction of ``sum(values)`` that its ``count`` largest values hold (derived):
+    near ``count / len(values)`` for a narrow distribution, near 1 where a few terms
+    make the mean.  NaN for an empty or zero sum."""
+    v = np.asarray(values, dtype=float)
+    total = float(v.sum()) if v.size else 0.0
+    if total <= 0.0:
+        return math.nan
+    k = min(int(count), v.size)
+    return float(np.partition(v, v.size - k)[v.size - k:].sum() / total)
+
+
 def reference_stress(snapshot) -> float:
     """``s_ref`` = mean of ``s_j`` over particles with load-bearing contacts [Pa].
 

@@ -18,6 +18,8 @@ import numpy as np
 from ipsdem.analysis.fits import crossover_porosity
 from ipsdem.analysis.rates import interp_log_rate, select_samples
 from ipsdem.analysis.statistics import (
+    largest_share,
+    omega_terms,
     particle_stresses,
     shared_bin_pdfs,
     snapshots_at_porosities,
@@ -310,6 +312,27 @@ def _pdf_numbers(cv, run: RunData) -> tuple[list, dict]:
     return out, details
 
 
+def _omega_tail(run: RunData, count: int = 10) -> dict:
+    """How few contacts make omega, at the snapshots of the stress distributions:
+    ``{porosity: {"contacts", "largest_share" (of the sum, the ``count`` largest terms),
+    "median_over_mean"}}``.  A mean that a handful of contacts makes (fresh contacts,
+    whose tiny area gives ``Fn,z / A^2`` thousands of times the median) crosses another
+    run's many times over: this says how much."""
+    res = run.results
+    if res is None or not res.snapshots:
+        return {}
+    out = {}
+    for t, snap in snapshots_at_porosities(res, PDF_POROSITIES, 0.005).items():
+        if snap is None:
+            continue
+        w = omega_terms(snap)
+        if w.size:
+            out[f"{t:.4f}"] = {"contacts": int(w.size),
+                               "largest_share": largest_share(w, count),
+                               "median_over_mean": float(np.median(w) / w.mean())}
+    return out
+
+
 # ------------------------------------------------------------------ the set
 def summary_e(data: SetData) -> tuple[list, dict]:
     """Set E's numbers and details (every distribution's crossings, and its stress
@@ -327,8 +350,9 @@ def summary_e(data: SetData) -> tuple[list, dict]:
         return out, details
     out, details["crossings"] = _crossover_numbers(by_cv)
     # the stress distributions: shift to lower stress and narrow as porosity falls
-    details["stress_pdf"] = {}
+    details["stress_pdf"], details["omega_terms"] = {}, {}
     for cv, group in by_cv.items():
         numbers, details["stress_pdf"][f"{cv:g}"] = _pdf_numbers(cv, group[0])
         out.extend(numbers)
+        details["omega_terms"][f"{cv:g}"] = _omega_tail(group[0])
     return out, details
