@@ -1,23 +1,31 @@
 """Is the record quasi-static?  Runs of the record again at a tenth of adaptive Z's target.
 
-    python reproduction/quasi_static.py [--checks B,E] [--workers 2] [--analyse-only]
+    python reproduction/quasi_static.py [--checks B,EW] [--workers 2] [--analyse-only]
+    python reproduction/quasi_static.py --keep-states EW      # beside ipsdem paper E
 
 Adaptive Z sets the model's Z so that the contacts' approach keeps a target inertial number
 (``[pressure_solution.adaptive] inertial_number``, 1e-4 in the presets).  The record is
-quasi-static if its rates do not change when that target falls.  Each check takes one run
-of the record, as its set's config has it, and runs it again with only the target ten times
-smaller (the same seed, so the same sample bit for bit up to the start of creep), into
-``reproduction/quasi_static/NAME_I<target>.h5``; and compares rate* (the set's own rate
-curve: :data:`ipsdem.experiments.common.RATE_STEP` bins smoothed over
-:data:`~ipsdem.experiments.common.RATE_WINDOW`) of the two at porosities through the creep.
+quasi-static if its rates do not change when that target falls.  Two designs:
 
-Compaction goes by grain-scale collapses, so a single run's rate* is noisy: the scale
-against which a ratio means something is the same run's other seed at the default target
-(``reference`` against ``other``), which the table gives beside it.
-
-- ``B``: set B at 1 MPa and friction 0.01, seed 1 (the cheapest set-B run; about 3.5 M
-  creep steps at the smaller target, an hour on one core); its other seed, seed 2.
-- ``E``: set E at cv = 0.4, seed 1 (its widest distribution, never checked before); seed 2.
+- **A whole run** (``B``): one run of the record, as its set's config has it, again with
+  only the target ten times smaller (the same seed, so the same sample bit for bit up to
+  the start of creep), into ``reproduction/quasi_static/NAME_I<target>.h5``; rate* (the
+  set's own rate curve: :data:`ipsdem.experiments.common.RATE_STEP` bins smoothed over
+  :data:`~ipsdem.experiments.common.RATE_WINDOW`) of the two compared at porosities through
+  the creep.  Compaction goes by grain-scale collapses, so a single run's rate* is noisy:
+  the scale against which a ratio means something is the same run's other seed at the
+  default target, which the table gives beside it.  Set B at 1 MPa and friction 0.01, seed
+  1 (about 3.5 M creep steps at the smaller target, an hour on one core); its other seed,
+  seed 2.
+- **Windows from the record's own states** (``EW``): set E at cv = 0.4, seed 1, whose whole
+  run at the smaller target would take some 20 M steps of 10,000 spheres (a day on a core).
+  As the record's run creeps past each of :data:`WINDOWS`'s porosity levels, ``--keep-states``
+  keeps its checkpoint (``quasi_static/states/``, committed).  From each state a run at the
+  tenth of the target creeps through a window of :data:`WIDTH` porosity; since the record
+  continues from that same state bit for bit, its own time series is the window at the
+  default target.  Both windows' mean rate* (:func:`ipsdem.analysis.rates.window_rate`,
+  strain over t* from :data:`LEAD` below the state's porosity to :data:`WIDTH` further
+  down) are compared.  Both start from one state, so the ratio measures the target alone.
 
 The runs go through :func:`ipsdem.runs.sweep.run_sweep`: a re-run skips a complete run,
 resumes one with a checkpoint, and Ctrl-C stops them after their checkpoints.  The table
@@ -31,14 +39,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import shutil
+import time
 import tomllib
 from pathlib import Path
 
 import numpy as np
 
-from ipsdem.analysis.rates import interp_log_rate, rate_curve
+from ipsdem.analysis.rates import interp_log_rate, rate_curve, window_rate
 from ipsdem.experiments.common import RATE_STEP, RATE_WINDOW
-from ipsdem.io.results import read_results
+from ipsdem.io.results import ResultsError, read_info, read_results
 from ipsdem.model.config import parse_config
 
 HERE = Path(__file__).resolve().parent
@@ -47,10 +58,14 @@ BEGIN, END = "<!-- quasi-static -->", "<!-- /quasi-static -->"
 #: each check: (set, the run checked, the same setting's other seed)
 CHECKS = {
     "B": ("B", "B_stress=1e+06_friction=0.01_seed=1", "B_stress=1e+06_friction=0.01_seed=2"),
-    "E": ("E", "E_cv=0.4_seed=1", "E_cv=0.4_seed=2"),
 }
+#: each windows check: (set, the run whose states start the windows, the porosity levels)
+WINDOWS = {"EW": ("E", "E_cv=0.4_seed=1", (0.35, 0.30, 0.25))}
 #: the target divided by this in the check
 RATIO = 10.0
+#: a window: from LEAD below the state's porosity down WIDTH further
+LEAD, WIDTH = 0.001, 0.005
+STATES = OUT / "states"
 #: the porosities the table reads rate* at (those within every run's creep)
 POROSITIES = (0.36, 0.35, 0.34, 0.33, 0.32, 0.31, 0.305, 0.30, 0.28, 0.25, 0.22, 0.20)
 
@@ -63,6 +78,148 @@ def check_config(set_key: str, name: str) -> tuple[str, dict, float]:
     target = float(adaptive["inertial_number"]) / RATIO
     adaptive["inertial_number"] = target
     return f"{name}_I" + f"{target:.0e}".replace("+", ""), data, target
+
+
+def state_path(name: str, level: float) -> Path:
+    return STATES / f"{name}_at{level:.2f}.checkpoint.h5"
+
+
+def creep_state(path: Path) -> tuple[int, float, float] | None:
+    """``(step, porosity, model Z)`` of a checkpoint's last sample, where pressure solution
+    was on in it (None: not yet creeping, or no checkpoint)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r", locking=False) as h5:
+            ts = h5["timeseries"]
+            if not len(ts["step"]) or not ts["z_model"][-1] > 0.0:
+                return None
+            return int(ts["step"][-1]), float(ts["porosity"][-1]), float(ts["z_model"][-1])
+    except (OSError, KeyError):
+        return None
+
+
+def keep_once(key: str, seen=None):
+    """One look at the record's checkpoint: where it lies below levels of the check that
+    have no state yet, keep it (a copy, made atomically) for the lowest of them, the
+    nearest; a higher one it passed without a state is missed.  Returns ``(the
+    checkpoint's stamp, whether nothing is left to keep)``; ``seen``, the stamp of the last
+    look, skips a checkpoint already looked at."""
+    set_key, name, levels = WINDOWS[key]
+    ckpt = HERE / set_key / f"{name}.checkpoint.h5"
+    pending = [lv for lv in levels if not state_path(name, lv).exists()]
+    try:
+        done = read_info(HERE / set_key / f"{name}.h5").status == "complete"
+    except ResultsError:
+        done = False
+    if not pending or done:
+        return seen, True
+    stamp = ckpt.stat().st_mtime_ns if ckpt.exists() else None
+    if stamp is None or stamp == seen:
+        return seen, False
+    STATES.mkdir(parents=True, exist_ok=True)
+    tmp = STATES / f".{name}.tmp"
+    shutil.copyfile(ckpt, tmp)  # the run replaces its checkpoint atomically
+    state = creep_state(tmp)
+    if state is None:  # not creeping yet
+        tmp.unlink()
+        return stamp, False
+    passed = [lv for lv in pending if state[1] < lv]
+    if passed:
+        os.replace(tmp, state_path(name, min(passed)))
+        print(f"{name}: kept step {state[0]:,} at {100 * state[1]:.2f} % for "
+              f"{100 * min(passed):.0f} %", flush=True)
+    else:
+        tmp.unlink()
+    return stamp, not [lv for lv in pending if lv <= state[1]]
+
+
+def keep_states(key: str, poll: float = 30.0) -> None:
+    """Beside the record's run: :func:`keep_once` every ``poll`` seconds until every level
+    has its state or the run is complete."""
+    seen, done = None, False
+    while not done:
+        seen, done = keep_once(key, seen)
+        if not done:
+            time.sleep(poll)
+    _, name, levels = WINDOWS[key]
+    print(f"{name}: states kept for " + (", ".join(
+        f"{100 * lv:.0f} %" for lv in levels if state_path(name, lv).exists()) or "none"))
+
+
+def window_config(key: str, level: float) -> tuple[str, dict, float] | None:
+    """(the window's run name, its config, the state's porosity) from the state kept for
+    ``level``: the record's config, with the state as its sample, one creep phase through
+    the window, the target and the starting Z (the state's) divided by :data:`RATIO`
+    (None: no state kept yet)."""
+    set_key, name, _ = WINDOWS[key]
+    path = state_path(name, level)
+    state = creep_state(path) if path.exists() else None
+    if state is None:
+        return None
+    _, porosity, z = state
+    data = tomllib.loads((HERE / set_key / "configs" / f"{name}.toml").read_text())
+    ps = data["pressure_solution"]
+    target = float(ps["adaptive"]["inertial_number"]) / RATIO
+    ps["adaptive"]["inertial_number"] = target
+    ps["z"] = z / RATIO
+    data["sample"] = {"source": "checkpoint", "path": str(path)}
+    creep = dict(data["phase"][-1])
+    creep["until"] = {"porosity": round(porosity - LEAD - WIDTH - 0.5 * LEAD, 6)}
+    data["phase"] = [creep]
+    tag = f"{target:.0e}".replace("+", "")
+    return f"{name}_at{level:.2f}_I{tag}", data, porosity
+
+
+def window_ratio(reference, check, state_step: int, start: float) -> dict:
+    """The windows' mean rate* from ``start - LEAD`` down :data:`WIDTH`: the record's
+    (``reference``, a time-series mapping, from the state's step on) and the check's (a
+    run from that state), both on the height at ``start`` (derived; see
+    :func:`ipsdem.analysis.rates.window_rate`)."""
+    step = np.asarray(reference["step"])
+    ref = {k: np.asarray(v)[step >= state_step] for k, v in reference.items()}
+    a, b = start - LEAD, start - LEAD - WIDTH
+    rate_ref = window_rate(ref, b, start=a, units="star", reference=start)
+    rate_chk = window_rate(check, b, start=a, units="star", reference=start)
+    return {"reference": rate_ref, "check": rate_chk, "check_over_reference": rate_chk / rate_ref}
+
+
+def compare_windows(key: str) -> dict | None:
+    """One windows check's table: for each level with a state and a finished window, the
+    two mean rates* and their ratio."""
+    set_key, name, levels = WINDOWS[key]
+    record = HERE / set_key / f"{name}.h5"
+    rows = []
+    for level in levels:
+        made = window_config(key, level)
+        if made is None:
+            continue
+        check_name, _, porosity = made
+        path = OUT / f"{check_name}.h5"
+        if not path.exists() or not record.exists():
+            continue
+        chk = read_results(path)
+        if chk.status != "complete":
+            continue
+        ref = read_results(record)
+        state_step = creep_state(state_path(name, level))[0]
+        r = window_ratio(ref.timeseries, chk.timeseries, state_step, porosity)
+        step = np.asarray(ref["step"])
+        passed = step[(step >= state_step)
+                      & (np.asarray(ref["porosity"]) <= porosity - LEAD - WIDTH)]
+        rows.append({"level": level, "porosity": porosity, "state_step": state_step,
+                     **r, "check_run": check_name, "check_steps": int(chk["step"][-1]),
+                     "reference_steps": (int(passed[0]) - state_step) if passed.size
+                     else None})
+    if not rows:
+        return None
+    logs = np.log10([r["check_over_reference"] for r in rows])
+    config = tomllib.loads((HERE / set_key / "configs" / f"{name}.toml").read_text())
+    return {"check": key, "kind": "windows", "set": set_key, "run": name,
+            "target": float(config["pressure_solution"]["adaptive"]["inertial_number"]),
+            "lead": LEAD, "width": WIDTH, "rows": rows,
+            "mean_log10_ratio": float(np.mean(logs)),
+            "sd_log10_ratio": float(np.std(logs, ddof=1)) if logs.size > 1 else None}
 
 
 def star_curve(path: Path):
@@ -124,6 +281,9 @@ def _g(x, fmt="{:.3g}") -> str:
 def markdown(table: dict) -> str:
     lines = []
     for c in table["checks"]:
+        if c.get("kind") == "windows":
+            lines += _windows_markdown(c)
+            continue
         ref, chk = c["runs"]["reference"], c["runs"]["check"]
         lines += [f"**{c['set']}: `{c['run']}`** at I = {c['target']:.0e} against I = "
                   f"{c['check_target']:.0e} (`{c['check_run']}`, {chk['status']}, "
@@ -144,6 +304,23 @@ def markdown(table: dict) -> str:
     return "\n".join(lines).rstrip()
 
 
+def _windows_markdown(c: dict) -> list[str]:
+    lines = [f"**{c['set']}: windows from the states of `{c['run']}`**, at I = "
+             f"{c['target']:.0e} (the record, from each state on) against I = "
+             f"{c['target'] / RATIO:.0e}; mean rate* from {100 * c['lead']:.1f} % below the "
+             f"state's porosity down {100 * c['width']:.1f} % further.", "",
+             "| level | state's porosity | rate* | rate* at I/10 | ratio | steps | steps at I/10 |",
+             "|---|---|---|---|---|---|---|"]
+    for r in c["rows"]:
+        lines.append(f"| {100 * r['level']:.0f} % | {100 * r['porosity']:.2f} % | "
+                     f"{_g(r['reference'])} | {_g(r['check'])} | "
+                     f"{r['check_over_reference']:.3f} | {_g(r['reference_steps'], '{:,}')} | "
+                     f"{r['check_steps']:,} |")
+    lines += ["", f"Mean log10 ratio {_g(c['mean_log10_ratio'], '{:+.3f}')} (sd "
+              f"{_g(c['sd_log10_ratio'], '{:.3f}')} over the windows).", ""]
+    return lines
+
+
 def write(table: dict) -> None:
     OUT.mkdir(exist_ok=True)
     (OUT / "quasi_static.json").write_text(json.dumps(table, indent=2, allow_nan=False) + "\n")
@@ -156,7 +333,8 @@ def write(table: dict) -> None:
 
 
 def analyse(keys) -> dict:
-    return {"ratio": RATIO, "checks": [t for t in map(compare, keys) if t is not None]}
+    tables = [compare(k) if k in CHECKS else compare_windows(k) for k in keys]
+    return {"ratio": RATIO, "checks": [t for t in tables if t is not None]}
 
 
 def run(keys, workers: int | None) -> None:
@@ -164,31 +342,48 @@ def run(keys, workers: int | None) -> None:
 
     cases = []
     for key in keys:
-        set_key, name, _ = CHECKS[key]
-        check_name, data, _ = check_config(set_key, name)
-        cases.append((check_name, parse_config(data)))
-    print(outcome_table(run_sweep(cases, OUT, workers=workers, progress=True)))
+        if key in CHECKS:
+            set_key, name, _ = CHECKS[key]
+            check_name, data, _ = check_config(set_key, name)
+            cases.append((check_name, parse_config(data)))
+            continue
+        for level in WINDOWS[key][2]:
+            made = window_config(key, level)
+            if made is None:
+                print(f"{key}: no state kept for {100 * level:.0f} % yet "
+                      "(--keep-states beside the record's run)")
+                continue
+            cases.append((made[0], parse_config(made[1])))
+    if cases:
+        print(outcome_table(run_sweep(cases, OUT, workers=workers, progress=True)))
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--checks", default=",".join(CHECKS),
-                    help=f"which checks (of {', '.join(CHECKS)}), comma-separated")
+    every = [*CHECKS, *WINDOWS]
+    ap.add_argument("--checks", default=",".join(every),
+                    help=f"which checks (of {', '.join(every)}), comma-separated")
+    ap.add_argument("--keep-states", metavar="CHECK", choices=sorted(WINDOWS),
+                    help="run nothing: keep the record's states for a windows check as "
+                         "its run creeps (beside ipsdem paper), then stop")
     ap.add_argument("--workers", type=int, default=None,
                     help="worker processes (one run each; default one per core)")
     ap.add_argument("--analyse-only", action="store_true", help="run nothing; the table only")
     args = ap.parse_args(argv)
+    if args.keep_states:
+        keep_states(args.keep_states)
+        return 0
     keys = [k.strip().upper() for k in args.checks.split(",") if k.strip()]
-    unknown = [k for k in keys if k not in CHECKS]
+    unknown = [k for k in keys if k not in every]
     if unknown:
-        ap.error(f"--checks: {', '.join(unknown)} unknown; choose from {', '.join(CHECKS)}")
+        ap.error(f"--checks: {', '.join(unknown)} unknown; choose from {', '.join(every)}")
     if not args.analyse_only:
         try:
             run(keys, args.workers)
         except KeyboardInterrupt:
             print("stopped; run the same command again to continue the checks")
             return 130
-    table = analyse(list(CHECKS))
+    table = analyse(every)
     write(table)
     print(markdown(table))
     return 0

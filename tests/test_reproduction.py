@@ -7,6 +7,7 @@ import shutil
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ipsdem.experiments.report import write_report
@@ -100,14 +101,15 @@ def test_the_quasi_static_check_gives_its_table():
     """The committed check runs give the quasi-static table, and README.md shows it."""
     qs = _quasi_static()
     table = json.loads(QS_TABLE.read_text())
-    again = json.loads(json.dumps(qs.analyse(list(qs.CHECKS)), allow_nan=False))
+    again = json.loads(json.dumps(qs.analyse([*qs.CHECKS, *qs.WINDOWS]),
+                                  allow_nan=False))
     assert [c["check"] for c in again["checks"]] == [c["check"] for c in table["checks"]]
     for got, kept in zip(again["checks"], table["checks"]):
         assert [r["porosity"] for r in got["rows"]] == [r["porosity"] for r in kept["rows"]]
         for a, b in zip(got["rows"], kept["rows"]):
             for k, value in b.items():
                 assert a[k] == (value if value is None else pytest.approx(value, rel=1e-9)), k
-        assert got["runs"] == kept["runs"]
+        assert got.get("runs") == kept.get("runs")
     assert qs.markdown(table) in (ROOT / "README.md").read_text()
 
 
@@ -130,3 +132,100 @@ def test_the_quasi_static_check_changes_only_the_target():
         theirs = tomllib.loads((ROOT / set_key / "configs" / f"{other}.toml").read_text())
         theirs["run"]["seed"] = ref["run"]["seed"]
         assert theirs == ref  # the other seed differs by its seed only
+
+
+def _fake_checkpoint(path, steps, porosity, z):
+    import h5py
+
+    with h5py.File(path, "w") as h5:
+        ts = h5.create_group("timeseries")
+        ts.create_dataset("step", data=np.asarray(steps))
+        ts.create_dataset("porosity", data=np.asarray(porosity, dtype=float))
+        ts.create_dataset("z_model", data=np.asarray(z, dtype=float))
+
+
+def test_a_window_from_a_kept_state_changes_the_sample_phases_target_and_z(tmp_path,
+                                                                           monkeypatch):
+    """The window's config is the record run's with the state as its sample, one creep
+    phase to below the window, the target and the state's Z divided by the ratio."""
+    import tomllib
+
+    qs = _quasi_static()
+    monkeypatch.setattr(qs, "STATES", tmp_path)
+    set_key, name, levels = qs.WINDOWS["EW"]
+    assert qs.window_config("EW", levels[0]) is None  # no state kept yet
+    _fake_checkpoint(qs.state_path(name, 0.35), [100, 200], [0.3512, 0.3497], [2e-12, 3e-12])
+    check_name, data, porosity = qs.window_config("EW", 0.35)
+    qs.parse_config(data)  # a valid configuration
+    assert check_name == f"{name}_at0.35_I1e-05" and porosity == 0.3497
+    ref = tomllib.loads((ROOT / set_key / "configs" / f"{name}.toml").read_text())
+    assert data["pressure_solution"]["z"] == pytest.approx(3e-12 / qs.RATIO)
+    assert data["pressure_solution"]["adaptive"]["inertial_number"] == pytest.approx(
+        ref["pressure_solution"]["adaptive"]["inertial_number"] / qs.RATIO)
+    assert data["sample"] == {"source": "checkpoint", "path": str(qs.state_path(name, 0.35))}
+    (creep,) = data["phase"]
+    assert creep["until"]["porosity"] < porosity - qs.LEAD - qs.WIDTH
+    assert {k: v for k, v in creep.items() if k != "until"} == \
+        {k: v for k, v in ref["phase"][-1].items() if k != "until"}
+    for key in ("sample", "phase", "pressure_solution"):
+        data.pop(key), ref.pop(key)
+    assert data == ref
+
+
+def test_states_are_kept_once_for_each_level_as_the_run_creeps(tmp_path, monkeypatch):
+    import os
+
+    qs = _quasi_static()
+    set_key, name, levels = qs.WINDOWS["EW"]
+    monkeypatch.setattr(qs, "HERE", tmp_path)
+    monkeypatch.setattr(qs, "STATES", tmp_path / "states")
+    (tmp_path / set_key).mkdir()
+    ckpt = tmp_path / set_key / f"{name}.checkpoint.h5"
+
+    def look(steps, porosity, z, seen):
+        _fake_checkpoint(ckpt, steps, porosity, z)
+        os.utime(ckpt, ns=(len(steps), len(steps)))  # a new stamp each time
+        return qs.keep_once("EW", seen)
+
+    seen, done = look([1], [0.40], [0.0], None)  # loading: no pressure solution yet
+    assert not done and not any((tmp_path / "states").glob("*.h5"))
+    seen, done = look([1, 2], [0.40, 0.36], [0.0, 1e-12], seen)  # creeping, above 35 %
+    assert not done and not any((tmp_path / "states").glob("*.h5"))
+    assert qs.keep_once("EW", seen) == (seen, False)  # the same checkpoint: not read again
+    # below 35 and 30 % at once: kept for the nearer level, 30 %; 35 % is missed
+    seen, done = look([1, 2, 3], [0.40, 0.36, 0.2995], [0.0, 1e-12, 2e-12], seen)
+    assert qs.state_path(name, 0.30).exists() and not qs.state_path(name, 0.35).exists()
+    assert qs.creep_state(qs.state_path(name, 0.30)) == (3, 0.2995, 2e-12) and not done
+    seen, done = look([1, 2, 3, 4], [0.4, 0.36, 0.2995, 0.2497], [0, 1e-12, 2e-12, 3e-12],
+                      seen)
+    assert qs.state_path(name, 0.25).exists() and done  # no level left below
+    assert qs.creep_state(qs.state_path(name, 0.30))[0] == 3  # kept states stay as kept
+    assert not list((tmp_path / "states").glob(".*"))  # no copy left behind
+
+
+def test_the_window_ratio_compares_the_records_window_with_the_checks():
+    """From one state, a check that creeps at 0.9 times the record's rate* over the window
+    gives a ratio of 0.9, whatever the record did before the state."""
+    qs = _quasi_static()
+
+    def creep(phi0, rate, t0, e0, n=400):
+        phi = np.linspace(phi0, phi0 - 0.01, n)
+        e = e0 + (1 - (1 - phi0) / (1 - phi)) * (1 - e0)  # strain on the creep's first height
+        return phi, e, t0 + (e - e0) / ((1 - e0) * rate)
+
+    # the record: a fast start to the state at step 1000 (porosity 0.35), then rate* 50
+    phi_a = np.linspace(0.40, 0.35, 50, endpoint=False)
+    e_a = 1 - (1 - 0.40) / (1 - phi_a)
+    t_a = np.linspace(0.0, 1e-3, 50, endpoint=False)
+    e_s = 1 - (1 - 0.40) / (1 - 0.35)
+    phi_b, e_b, t_b = creep(0.35, 50.0, 1e-3, e_s)
+    record = {"step": np.r_[np.arange(50) * 20, 1000 + np.arange(400) * 5],
+              "porosity": np.r_[phi_a, phi_b], "axial_strain": np.r_[e_a, e_b],
+              "time_star": np.r_[t_a, t_b], "z_model": np.ones(450)}
+    phi_c, e_c, t_c = creep(0.35, 45.0, 0.0, 0.0, n=3000)
+    check = {"step": np.arange(3000), "porosity": phi_c, "axial_strain": e_c,
+             "time_star": t_c, "z_model": np.ones(3000)}
+    r = qs.window_ratio(record, check, 1000, 0.35)
+    assert r["reference"] == pytest.approx(50.0, rel=1e-3)
+    assert r["check"] == pytest.approx(45.0, rel=1e-3)
+    assert r["check_over_reference"] == pytest.approx(0.9, rel=1e-3)
