@@ -264,6 +264,22 @@ def test_the_friction_ratio_and_its_standard_error_over_the_stresses():
     assert "over 3 stress values" in n["label"]
 
 
+def test_a_runs_median_near_a_porosity_reads_the_creep_samples_only():
+    from ipsdem.experiments.common import RunData
+
+    class Series(dict):
+        timeseries = property(lambda self: self)
+
+    phi = np.array([0.40, 0.3052, 0.3049, 0.3051, 0.3040, 0.3009, 0.30])
+    z = np.array([0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0])  # the second sample: before creep
+    run = RunData(name="r", params={}, status="complete", wall_seconds=None, steps=None,
+                  path=None, results=Series(porosity=phi, z_model=z,
+                                            coordination=np.arange(7.0)))
+    assert run.median_near("coordination", 0.305) == 2.5  # samples 2 and 3, not 1 or 4
+    assert math.isnan(run.median_near("coordination", 0.35))
+    assert math.isnan(run.median_near("omega", 0.305))
+
+
 def test_set_c_recovers_the_grain_size_exponent(sets):
     got = numbers(summarize(sets["C"]))
     for mu in ("0.01", "0.6"):

@@ -108,6 +108,17 @@ class RunData:
         """
         return self.rate_star(porosities) * self.stress / self.r_min**3
 
+    def median_near(self, column: str, porosity: float, half_width: float = RATE_STEP):
+        """The median of a time series over the pressure-solution samples within
+        ``half_width`` of ``porosity`` (NaN: no such column or sample)."""
+        if self.results is None or column not in self.results.timeseries:
+            return math.nan
+        mask = select_samples(self.results)
+        phi = np.asarray(self.results["porosity"], dtype=float)[mask]
+        values = np.asarray(self.results[column], dtype=float)[mask]
+        near = np.abs(phi - porosity) <= half_width
+        return float(np.median(values[near])) if near.any() else math.nan
+
     def rate_star_mean(self, porosities):
         """``rate* (r_mean / r_min)^3`` [-]: rate* with the mean radius as the length.
 

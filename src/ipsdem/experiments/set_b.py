@@ -80,6 +80,24 @@ def _friction_ratio(data: SetData, by_mu: dict, xkey: str, p: float, note: str,
     return n, {"porosity": p, "ratios": np.exp(diffs).tolist()}
 
 
+def _contact_state(group, p: float) -> dict:
+    """Where the runs stand at the porosity they are compared at, the mean over them: the
+    porosity they started creep from, the mean contact stress over the applied stress and
+    the coordination number, each the median of the samples within 0.1 % of ``p``.  Runs
+    whose samples were made otherwise (looser, at another friction) reach ``p`` with other
+    contacts, and so at another rate."""
+    def mean(values):
+        values = [v for v in values if math.isfinite(v)]
+        return float(np.mean(values)) if values else math.nan
+
+    if not math.isfinite(p):
+        return {}
+    return {"start_porosity": mean([r.start_porosity for r in group]),
+            "contact_stress_over_stress": mean([r.median_near("mean_contact_stress", p)
+                                                / r.stress for r in group]),
+            "coordination": mean([r.median_near("coordination", p) for r in group])}
+
+
 def exponent_numbers(data: SetData, xkey: str, xname: str, paper_value, paper_stderr,
                      label: str) -> tuple[list, dict]:
     """Power-law exponent of rate/Z against params[xkey] per friction (sets B, C).
@@ -110,7 +128,7 @@ def exponent_numbers(data: SetData, xkey: str, xname: str, paper_value, paper_st
                           note="; ".join(s for s in (note, extra) if s)))
         details[f"friction={fmt(mu)}"] = {
             "porosity": p, xkey: xs.tolist(), "rate_per_z": ys.tolist(),
-            "exponent": value, "stderr": stderr}
+            "exponent": value, "stderr": stderr, **_contact_state(group, p)}
     if not by_mu:
         out.append(number(f"{xname}_exponent", label, math.nan, paper_value,
                           note="no run with a rate curve"))

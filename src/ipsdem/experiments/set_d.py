@@ -72,6 +72,12 @@ def summary_d(data: SetData) -> tuple[list, dict]:
     rates = {f"{m:g}": [float(x) for x in np.atleast_1d(by_mu[m][0].rate_star(phi))]
              for m in mus}
     details["rate_star_vs_friction"] = {"porosity": phi.tolist(), "rate_star": rates}
+    # the contacts the rates come from: mean contact stress over the applied stress
+    details["contact_stress_vs_friction"] = {
+        "porosity": phi.tolist(),
+        "contact_stress_over_stress": {
+            f"{m:g}": [by_mu[m][0].median_near("mean_contact_stress", float(x))
+                       / by_mu[m][0].stress for x in phi] for m in mus}}
     lo, hi = common_range(runs)
     details["common_porosity_range"] = [lo, hi]
     return out, details
