@@ -76,6 +76,52 @@ def test_random_sample_settles_under_gravity(tmp_path):
     assert 0.3 < phi_pile < 0.5
 
 
+def test_spheres_let_go_in_mid_air_are_not_at_rest_before_they_fall(tmp_path):
+    """They start with no kinetic energy: below the rest threshold before gravity has sped
+    them up. With a coarse threshold and an early first look, the phase must still wait
+    for them to fall and come to rest on the bottom plane."""
+    text = MAKE.format(count=60, radius='{ distribution = "uniform", min = 0.5, max = 0.6 }',
+                       domain=PERIODIC, more="", seed=3, wall_friction=0.0)
+    text = text.replace('kind = "settle"', 'kind = "settle"\ntolerance = 0.05')
+    text = text.replace("sample_every = 500", "sample_every = 20")
+    sim = Simulation(loads_config(text))
+    z0 = sim.state.particles.x[:, 2].copy()
+    sim.run(tmp_path / "s.h5", progress=False)
+    res = read_results(tmp_path / "s.h5")
+    assert res.phase_ends[0]["ended_by"] == "at rest"
+    p = sim.state.particles
+    assert np.mean(p.x[:, 2]) < 0.7 * np.mean(z0)  # they fell
+    assert np.any(p.wfn[:, P.WALL_BOTTOM] > 0)
+
+
+def test_a_sample_that_never_moves_is_at_rest_after_a_free_fall_time(tmp_path):
+    """A lattice standing on the bottom plane hardly moves under gravity: at rest once a
+    free fall over one diameter would have taken, sqrt(2 d / g), not at the step limit."""
+    text = """
+[sample]
+source = "lattice"
+nx = 3
+ny = 3
+nz = 3
+radius = 0.5
+[domain]
+lateral = "periodic"
+size = [3.0, 3.0]
+[[phase]]
+name = "settle"
+kind = "settle"
+until = { steps = 200000 }
+[output]
+sample_every = 100
+"""
+    sim = Simulation(loads_config(text))
+    sim.run(tmp_path / "l.h5", progress=False)
+    res = read_results(tmp_path / "l.h5")
+    assert res.phase_ends[0]["ended_by"] == "at rest"
+    t_fall = np.sqrt(2 * 1.0 / 9.81)
+    assert t_fall <= res["time"][-1] < t_fall + 200 * sim.state.par[P.DT]
+
+
 @pytest.mark.slow
 def test_cycling_records_porosity_and_stops_when_it_settles(tmp_path):
     sim = Simulation(make(more=CYCLE.format(tolerance=0.001, max_cycles=6)))

@@ -4,7 +4,7 @@ Implements the model of van den Ende, Marketos, Niemeijer & Spiers (2018),
 J. Geophys. Res. Solid Earth, doi:10.1002/2017JB014440.
 """
 
-__version__ = "0.7.3"
+__version__ = "0.7.4"
 
 __all__ = ["__version__", "read_results"]
 

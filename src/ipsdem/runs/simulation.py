@@ -241,6 +241,8 @@ class Progress:
     # the lowest porosity of the phase so far and the phase step it was reached at
     best_porosity: float | None = None
     best_step: int = 0
+    # settle: the spheres' kinetic energy has been above the rest threshold in the phase
+    moved: bool = False
     # per finished phase: {"phase": name, "ended_by": condition, "warning": text or absent}
     ends: list = field(default_factory=list)
     wall_seconds: float = 0.0  # the run's wall time before the current call (its resumes)
@@ -722,8 +724,13 @@ class Simulation:
             return "cycles"
         if phase.kind == "settle":
             ke = obs.kinetic_energy(st) / st.particles.n
-            if ke < phase.tolerance_value * self.derived.m_mean * phase.gravity_value * 2 * \
-                    self.derived.r_mean:
+            g, r = phase.gravity_value, self.derived.r_mean
+            if ke >= phase.tolerance_value * self.derived.m_mean * g * 2 * r:
+                pr.moved = True
+            elif pr.moved or st.time - pr.phase_t0 >= math.sqrt(4 * r / g):
+                # at rest once the spheres have moved, or when they have not in the time a
+                # free fall from rest takes over one diameter, sqrt(2 d / g) (derived): a
+                # sample let go in mid-air starts below the threshold too
                 return "at rest"
         if u is None:
             return ""
@@ -817,7 +824,7 @@ class Simulation:
             pr.h_start = obs.height(st)
             pr.x_start = float(st.box[P.XTOP])
             pr.cycle, pr.stage, pr.cycle_porosity, pr.done = 0, "up", [], False
-            pr.best_porosity, pr.best_step = None, 0
+            pr.best_porosity, pr.best_step, pr.moved = None, 0, False
             if out.snapshot_porosity is not None and pr.next_porosity_snapshot is None:
                 step = out.snapshot_porosity
                 pr.next_porosity_snapshot = math.floor(obs.porosity(st) / step) * step
