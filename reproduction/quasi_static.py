@@ -107,7 +107,10 @@ def keep_once(key: str, seen=None):
     look, skips a checkpoint already looked at."""
     set_key, name, levels = WINDOWS[key]
     ckpt = HERE / set_key / f"{name}.checkpoint.h5"
-    pending = [lv for lv in levels if not state_path(name, lv).exists()]
+    kept = [lv for lv in levels if state_path(name, lv).exists()]
+    # the levels still to come: below the lowest kept (a higher one without a state was
+    # passed before the look that kept it: missed, not to be filled from further down)
+    pending = [lv for lv in levels if not kept or lv < min(kept)]
     try:
         done = read_info(HERE / set_key / f"{name}.h5").status == "complete"
     except ResultsError:
@@ -126,6 +129,7 @@ def keep_once(key: str, seen=None):
         return stamp, False
     passed = [lv for lv in pending if state[1] < lv]
     if passed:
+        # kept for the nearest level it passed; the higher ones it passed are missed
         os.replace(tmp, state_path(name, min(passed)))
         print(f"{name}: kept step {state[0]:,} at {100 * state[1]:.2f} % for "
               f"{100 * min(passed):.0f} %", flush=True)
@@ -185,41 +189,53 @@ def window_ratio(reference, check, state_step: int, start: float) -> dict:
 
 
 def compare_windows(key: str) -> dict | None:
-    """One windows check's table: for each level with a state and a finished window, the
-    two mean rates* and their ratio."""
+    """One windows check's table: for each level with a state of the record's run and a
+    finished window, the two mean rates* and their ratio.  A state the record does not
+    pass through (one kept from an earlier run of it) is listed as stale, not compared;
+    a window the record has not yet crept through waits."""
     set_key, name, levels = WINDOWS[key]
     record = HERE / set_key / f"{name}.h5"
-    rows = []
+    rows, stale = [], []
+    ref = read_results(record) if record.exists() else None
     for level in levels:
         made = window_config(key, level)
-        if made is None:
+        if made is None or ref is None:
             continue
         check_name, _, porosity = made
         path = OUT / f"{check_name}.h5"
-        if not path.exists() or not record.exists():
+        if not path.exists() or (chk := read_results(path)).status != "complete":
             continue
-        chk = read_results(path)
-        if chk.status != "complete":
-            continue
-        ref = read_results(record)
         state_step = creep_state(state_path(name, level))[0]
-        r = window_ratio(ref.timeseries, chk.timeseries, state_step, porosity)
-        step = np.asarray(ref["step"])
-        passed = step[(step >= state_step)
-                      & (np.asarray(ref["porosity"]) <= porosity - LEAD - WIDTH)]
+        step, phi = np.asarray(ref["step"]), np.asarray(ref["porosity"], dtype=float)
+        at = np.flatnonzero(step == state_step)
+        if not at.size or phi[at[0]] != porosity:
+            stale.append(level)
+            continue
+        end = porosity - LEAD - WIDTH
+        try:
+            r = window_ratio(ref.timeseries, chk.timeseries, state_step, porosity)
+        except ValueError:  # the record has not crept through the window yet
+            continue
+
+        def steps_to_end(series, first):
+            s, p = np.asarray(series["step"]), np.asarray(series["porosity"], dtype=float)
+            passed = s[(s >= first) & (p <= end)]
+            return int(passed[0]) - first if passed.size else None
+
         rows.append({"level": level, "porosity": porosity, "state_step": state_step,
-                     **r, "check_run": check_name, "check_steps": int(chk["step"][-1]),
-                     "reference_steps": (int(passed[0]) - state_step) if passed.size
-                     else None})
-    if not rows:
+                     **{k: _finite(v) for k, v in r.items()}, "check_run": check_name,
+                     "check_steps": steps_to_end(chk, 0),
+                     "reference_steps": steps_to_end(ref, state_step)})
+    rows = [r for r in rows if r["check_over_reference"] is not None]
+    if not rows and not stale:
         return None
     logs = np.log10([r["check_over_reference"] for r in rows])
     config = tomllib.loads((HERE / set_key / "configs" / f"{name}.toml").read_text())
     return {"check": key, "kind": "windows", "set": set_key, "run": name,
             "target": float(config["pressure_solution"]["adaptive"]["inertial_number"]),
-            "lead": LEAD, "width": WIDTH, "rows": rows,
-            "mean_log10_ratio": float(np.mean(logs)),
-            "sd_log10_ratio": float(np.std(logs, ddof=1)) if logs.size > 1 else None}
+            "lead": LEAD, "width": WIDTH, "rows": rows, "stale_levels": stale,
+            "mean_log10_ratio": _finite(float(np.mean(logs))) if logs.size else None,
+            "sd_log10_ratio": _finite(float(np.std(logs, ddof=1))) if logs.size > 1 else None}
 
 
 def star_curve(path: Path):
@@ -315,7 +331,10 @@ def _windows_markdown(c: dict) -> list[str]:
         lines.append(f"| {100 * r['level']:.0f} % | {100 * r['porosity']:.2f} % | "
                      f"{_g(r['reference'])} | {_g(r['check'])} | "
                      f"{r['check_over_reference']:.3f} | {_g(r['reference_steps'], '{:,}')} | "
-                     f"{r['check_steps']:,} |")
+                     f"{_g(r['check_steps'], '{:,}')} |")
+    if c.get("stale_levels"):
+        lines += ["", "Stale states (not on the record's run; keep them again): " + ", ".join(
+            f"{100 * lv:.0f} %" for lv in c["stale_levels"])]
     lines += ["", f"Mean log10 ratio {_g(c['mean_log10_ratio'], '{:+.3f}')} (sd "
               f"{_g(c['sd_log10_ratio'], '{:.3f}')} over the windows).", ""]
     return lines

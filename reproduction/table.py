@@ -26,17 +26,21 @@ SETS = "ABCDE"
 BEGIN, END = "<!-- table -->", "<!-- /table -->"
 
 
-def manifest_of(set_dir: Path) -> dict | None:
+def manifest_of(set_dir: Path, names=None) -> dict | None:
     """None for a finished set (its ``manifest.json`` is read), else the provisional
-    manifest of its complete runs."""
+    manifest of its complete runs (of those among ``names``, where given: the runs a
+    table was written from)."""
     if (set_dir / "manifest.json").exists():
         return None
-    return provisional_manifest(plan(set_dir.name), set_dir)
+    manifest = provisional_manifest(plan(set_dir.name), set_dir)
+    if names is not None:
+        manifest["runs"] = [r for r in manifest["runs"] if r["name"] in set(names)]
+    return manifest
 
 
-def set_rows(set_dir: Path) -> dict:
-    """One set's numbers that the paper gives, its cost and where it came from."""
-    manifest = manifest_of(set_dir)
+def set_rows(set_dir: Path, manifest: dict | None) -> dict:
+    """One set's numbers that the paper gives, its cost and where it came from;
+    ``manifest`` as :func:`manifest_of` gives it."""
     data = load_set(set_dir, manifest)
     # an unfinished set's summary is not written: summary.json is the finished set's
     s = summarize(set_dir, data=data, write=manifest is None)
@@ -48,6 +52,7 @@ def set_rows(set_dir: Path) -> dict:
                for n in s["numbers"] if n["paper"] is not None or n["paper_says"]]
     return {"set": s["set"], "title": s["title"], "numbers": numbers,
             "provisional": manifest is not None,
+            "runs_used": None if manifest is None else [r["name"] for r in manifest["runs"]],
             "runs": len(runs) if manifest is None else manifest["provisional"]["planned"],
             "complete": sum(r["status"] == "complete" for r in runs),
             "core_seconds": s["settings"]["wall_seconds"],
@@ -99,21 +104,20 @@ def markdown(table: dict) -> str:
     return "\n".join(lines)
 
 
-def _has_runs(set_dir: Path) -> bool:
-    """A finished set, or an unfinished one with at least one complete run."""
-    if not set_dir.is_dir():
-        return False
-    manifest = manifest_of(set_dir)
-    return manifest is None or bool(manifest["runs"])
-
-
 def main() -> None:
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE,
                                 capture_output=True, text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         commit = "unknown"
-    sets = [set_rows(HERE / k) for k in SETS if _has_runs(HERE / k)]
+    sets = []
+    for key in SETS:
+        set_dir = HERE / key
+        if not set_dir.is_dir():
+            continue
+        manifest = manifest_of(set_dir)
+        if manifest is None or manifest["runs"]:  # finished, or with a complete run
+            sets.append(set_rows(set_dir, manifest))
     table = _clean({"commit": commit, "sets": sets})
     (HERE / "table.json").write_text(json.dumps(table, indent=2, allow_nan=False) + "\n")
     readme = HERE / "README.md"

@@ -286,8 +286,8 @@ def test_particle_stresses_by_hand(rng):
 
 
 def test_omega_terms_by_hand_and_the_share_of_the_largest(rng):
-    """omega's terms are Fn,z / A^2 of the loaded contacts; their mean is the omega the
-    run records; the share of the largest is 1 for one term and k/n for equal ones."""
+    """omega's terms are Fn,z / A^2 of the loaded contacts; the share of the largest is
+    near 1 for one term far above the rest and k/n for n equal ones."""
     from ipsdem.analysis.statistics import largest_share, omega_terms
 
     snap = random_snapshot(rng, n=50, nc=60)
@@ -299,6 +299,8 @@ def test_omega_terms_by_hand_and_the_share_of_the_largest(rng):
     assert largest_share(np.append(np.ones(999), 1e6), 1) == pytest.approx(1e6 / (1e6 + 999))
     assert largest_share([3.0, 1.0], 10) == 1.0
     assert math.isnan(largest_share([], 10))
+    with pytest.raises(ValueError, match="count"):
+        largest_share([1.0, 2.0], 0)
 
 
 def test_particle_stress_pdf_normalised_with_mean_one(rng):

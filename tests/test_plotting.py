@@ -270,7 +270,7 @@ def test_a_runs_median_near_a_porosity_reads_the_creep_samples_only():
     class Series(dict):
         timeseries = property(lambda self: self)
 
-    phi = np.array([0.40, 0.3052, 0.3049, 0.3051, 0.3040, 0.3009, 0.30])
+    phi = np.array([0.40, 0.3052, 0.3049, 0.3051, 0.3038, 0.3009, 0.30])
     z = np.array([0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0])  # the second sample: before creep
     run = RunData(name="r", params={}, status="complete", wall_seconds=None, steps=None,
                   path=None, results=Series(porosity=phi, z_model=z,
@@ -519,3 +519,21 @@ def test_plot_command(tiny_run, tmp_path):
     result = runner.invoke(plot_command, [str(tiny_run), "-o", str(tmp_path / "q"),
                                           "--snapshot", "500"])
     assert result.exit_code != 0 and "does not exist" in result.output
+
+
+def test_a_figure_drawn_again_is_the_same_file(tmp_path):
+    """No creation date in the PDF: a record's figures do not change when drawn again."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ipsdem.plotting.figures import save_figure
+
+    files = []
+    for k in range(2):
+        fig, ax = plt.subplots()
+        ax.plot([0, 1], [1, 0])
+        files.append([p.read_bytes() for p in save_figure(fig, tmp_path / str(k), "f")])
+        plt.close(fig)
+    assert files[0] == files[1]

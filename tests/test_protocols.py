@@ -200,6 +200,8 @@ def test_settle_needs_gravity_and_random_needs_box():
                        domain=PERIODIC, more="", seed=1, wall_friction=0.0)
     with pytest.raises(ConfigError, match="gravity"):
         loads_config(text.replace('kind = "settle"', 'kind = "settle"\ngravity = 0.0'))
+    with pytest.raises(ConfigError, match="tolerance = 0.5: a settle phase"):
+        loads_config(text.replace('kind = "settle"', 'kind = "settle"\ntolerance = 0.5'))
     with pytest.raises(ConfigError, match="domain.size"):
         Simulation(loads_config(MAKE.format(
             count=10, radius='{ distribution = "constant", value = 0.5 }',

@@ -41,7 +41,9 @@ def test_the_record_gives_its_tables_numbers(entry, tmp_path):
     # a copy: the report writes the summary and figures into the set's folder
     set_dir = Path(shutil.copytree(ROOT / entry["set"], tmp_path / entry["set"],
                                    ignore=shutil.ignore_patterns("*.checkpoint.h5")))
-    manifest = _table().manifest_of(set_dir)
+    # an unfinished set through the runs its table was written from, so that a run that
+    # completes since (in the background) does not change the numbers checked
+    manifest = _table().manifest_of(set_dir, entry["runs_used"])
     assert (manifest is not None) == entry["provisional"]
     data = load_set(set_dir, manifest)
     got = {n["key"]: n for n in summarize(set_dir, data=data, write=False)["numbers"]}
@@ -57,7 +59,8 @@ def test_the_record_gives_its_tables_numbers(entry, tmp_path):
         page = write_report([set_dir], tmp_path / "report.html")
         assert page.stat().st_size > 1000
     else:
-        assert entry["complete"] == len(manifest["runs"]) < entry["runs"]
+        assert entry["complete"] == len(manifest["runs"]) == len(entry["runs_used"]) \
+            < entry["runs"]
 
 
 def test_the_readme_shows_the_table():
@@ -182,9 +185,12 @@ def test_states_are_kept_once_for_each_level_as_the_run_creeps(tmp_path, monkeyp
     (tmp_path / set_key).mkdir()
     ckpt = tmp_path / set_key / f"{name}.checkpoint.h5"
 
+    looks = []
+
     def look(steps, porosity, z, seen):
         _fake_checkpoint(ckpt, steps, porosity, z)
-        os.utime(ckpt, ns=(len(steps), len(steps)))  # a new stamp each time
+        looks.append(len(looks) + 1)
+        os.utime(ckpt, ns=(looks[-1], looks[-1]))  # a new stamp each time
         return qs.keep_once("EW", seen)
 
     seen, done = look([1], [0.40], [0.0], None)  # loading: no pressure solution yet
@@ -196,6 +202,9 @@ def test_states_are_kept_once_for_each_level_as_the_run_creeps(tmp_path, monkeyp
     seen, done = look([1, 2, 3], [0.40, 0.36, 0.2995], [0.0, 1e-12, 2e-12], seen)
     assert qs.state_path(name, 0.30).exists() and not qs.state_path(name, 0.35).exists()
     assert qs.creep_state(qs.state_path(name, 0.30)) == (3, 0.2995, 2e-12) and not done
+    seen, done = look([1, 2, 3, 3], [0.40, 0.36, 0.2995, 0.2990], [0, 1e-12, 2e-12, 2e-12],
+                      seen)
+    assert not qs.state_path(name, 0.35).exists()  # missed: not filled from further down
     seen, done = look([1, 2, 3, 4], [0.4, 0.36, 0.2995, 0.2497], [0, 1e-12, 2e-12, 3e-12],
                       seen)
     assert qs.state_path(name, 0.25).exists() and done  # no level left below
@@ -203,29 +212,73 @@ def test_states_are_kept_once_for_each_level_as_the_run_creeps(tmp_path, monkeyp
     assert not list((tmp_path / "states").glob(".*"))  # no copy left behind
 
 
-def test_the_window_ratio_compares_the_records_window_with_the_checks():
-    """From one state, a check that creeps at 0.9 times the record's rate* over the window
-    gives a ratio of 0.9, whatever the record did before the state."""
-    qs = _quasi_static()
+def _creep(phi0, rate, t0, e0, n=400, drop=0.01):
+    phi = np.linspace(phi0, phi0 - drop, n)
+    e = e0 + (1 - (1 - phi0) / (1 - phi)) * (1 - e0)  # strain on the creep's first height
+    return phi, e, t0 + (e - e0) / ((1 - e0) * rate)
 
-    def creep(phi0, rate, t0, e0, n=400):
-        phi = np.linspace(phi0, phi0 - 0.01, n)
-        e = e0 + (1 - (1 - phi0) / (1 - phi)) * (1 - e0)  # strain on the creep's first height
-        return phi, e, t0 + (e - e0) / ((1 - e0) * rate)
 
-    # the record: a fast start to the state at step 1000 (porosity 0.35), then rate* 50
+def _record_and_check(drop=0.01):
+    """A record with a fast start to its state at step 1000 (porosity 0.35), then rate* 50
+    down ``drop``; a check from that state at rate* 45."""
     phi_a = np.linspace(0.40, 0.35, 50, endpoint=False)
     e_a = 1 - (1 - 0.40) / (1 - phi_a)
     t_a = np.linspace(0.0, 1e-3, 50, endpoint=False)
     e_s = 1 - (1 - 0.40) / (1 - 0.35)
-    phi_b, e_b, t_b = creep(0.35, 50.0, 1e-3, e_s)
+    phi_b, e_b, t_b = _creep(0.35, 50.0, 1e-3, e_s, drop=drop)
     record = {"step": np.r_[np.arange(50) * 20, 1000 + np.arange(400) * 5],
               "porosity": np.r_[phi_a, phi_b], "axial_strain": np.r_[e_a, e_b],
               "time_star": np.r_[t_a, t_b], "z_model": np.ones(450)}
-    phi_c, e_c, t_c = creep(0.35, 45.0, 0.0, 0.0, n=3000)
+    phi_c, e_c, t_c = _creep(0.35, 45.0, 0.0, 0.0, n=3000)
     check = {"step": np.arange(3000), "porosity": phi_c, "axial_strain": e_c,
              "time_star": t_c, "z_model": np.ones(3000)}
+    return record, check
+
+
+def test_the_window_ratio_compares_the_records_window_with_the_checks():
+    """From one state, a check that creeps at 0.9 times the record's rate* over the window
+    gives a ratio of 0.9, whatever the record did before the state."""
+    qs = _quasi_static()
+    record, check = _record_and_check()
     r = qs.window_ratio(record, check, 1000, 0.35)
     assert r["reference"] == pytest.approx(50.0, rel=1e-3)
     assert r["check"] == pytest.approx(45.0, rel=1e-3)
     assert r["check_over_reference"] == pytest.approx(0.9, rel=1e-3)
+
+
+def test_windows_compare_only_states_on_the_records_run_and_windows_it_crept_through(
+        tmp_path, monkeypatch):
+    """A window row from a state the record passes through; a state kept from another run
+    of the record is stale; a window the record has not yet crept through waits."""
+    import shutil
+
+    qs = _quasi_static()
+    set_key, name, _ = qs.WINDOWS["EW"]
+    for attr, path in (("HERE", tmp_path), ("OUT", tmp_path / "qs"),
+                       ("STATES", tmp_path / "qs" / "states")):
+        monkeypatch.setattr(qs, attr, path)
+    (tmp_path / set_key / "configs").mkdir(parents=True)
+    shutil.copy(ROOT / set_key / "configs" / f"{name}.toml", tmp_path / set_key / "configs")
+    (tmp_path / "qs" / "states").mkdir(parents=True)
+    _fake_checkpoint(qs.state_path(name, 0.35), [1000], [0.35], [1e-12])
+    check_name = qs.window_config("EW", 0.35)[0]
+
+    class Res(dict):
+        status = "complete"
+        timeseries = property(lambda self: self)
+
+    def table_with(record):
+        files = {f"{name}.h5": Res(record), f"{check_name}.h5": Res(check)}
+        for f in files:
+            (tmp_path / set_key / f if f == f"{name}.h5" else tmp_path / "qs" / f).touch()
+        monkeypatch.setattr(qs, "read_results", lambda path: files[Path(path).name])
+        return qs.compare_windows("EW")
+
+    record, check = _record_and_check()
+    (row,) = table_with(record)["rows"]
+    assert row["check_over_reference"] == pytest.approx(0.9, rel=1e-3)
+    assert row["reference_steps"] == pytest.approx(5 * 0.006 / 0.01 * 399, abs=6)
+    assert table_with({**record, "porosity": record["porosity"] + 1e-4})["stale_levels"] \
+        == [0.35]
+    short, _ = _record_and_check(drop=0.004)  # not yet down to the window's end
+    assert table_with(short) is None

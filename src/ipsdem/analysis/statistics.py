@@ -74,6 +74,8 @@ def largest_share(values, count: int = 10) -> float:
     """The fraction of ``sum(values)`` that its ``count`` largest values hold (derived):
     near ``count / len(values)`` for a narrow distribution, near 1 where a few terms
     make the mean.  NaN for an empty or zero sum."""
+    if int(count) < 1:
+        raise ValueError(f"count = {count}: the number of largest values, at least 1")
     v = np.asarray(values, dtype=float)
     total = float(v.sum()) if v.size else 0.0
     if total <= 0.0:

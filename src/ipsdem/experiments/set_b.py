@@ -48,7 +48,9 @@ def _friction_ratio(data: SetData, by_mu: dict, xkey: str, p: float, note: str,
     rate_hi)`` over each friction's samples there; the ratio is ``exp(mean(d))``, the
     geometric mean over the values (equal to that over every pair of runs at equal
     ``xkey`` when each value has the same samples), and its standard error
-    ``ratio * sd(d) / sqrt(len(d))`` from the scatter between values (derived).
+    ``ratio * sd(d) / sqrt(len(d))`` from the scatter between values (derived), which
+    also holds any trend of the ratio with ``xkey`` (exponents that differ between the
+    frictions).
     """
     mus = list(by_mu)
     lo_mu, hi_mu = mus[0], mus[-1]
@@ -67,6 +69,8 @@ def _friction_ratio(data: SetData, by_mu: dict, xkey: str, p: float, note: str,
             stderr = ratio * float(diffs.std(ddof=1)) / math.sqrt(diffs.size)
     if math.isfinite(p) and not diffs.size:
         note = (note + "; " if note else "") + f"no {xkey} common to both frictions"
+    elif diffs.size == 1:
+        note = (note + "; " if note else "") + f"one {xkey} value: no standard error"
     paper_ratio = PAPER[data.set].get("friction_ratio")
     if paper_ratio is not None:
         note = (note + "; " if note else "") + (f"the paper: 'about {paper_ratio:g}x lower' "
@@ -81,9 +85,9 @@ def _friction_ratio(data: SetData, by_mu: dict, xkey: str, p: float, note: str,
 
 
 def _contact_state(group, p: float) -> dict:
-    """Where the runs stand at the porosity they are compared at, the mean over them: the
-    porosity they started creep from, the mean contact stress over the applied stress and
-    the coordination number, each the median of the samples within 0.1 % of ``p``.  Runs
+    """Where the runs stand, the mean over them: the porosity they started creep from, and
+    at the porosity ``p`` they are compared at the mean contact stress over the applied
+    stress and the coordination number, each the median of the samples within 0.1 %.  Runs
     whose samples were made otherwise (looser, at another friction) reach ``p`` with other
     contacts, and so at another rate."""
     def mean(values):

@@ -227,16 +227,31 @@ def set_stress_pdfs(run: RunData, targets=PDF_POROSITIES, bins=40, tol: float = 
     to the largest 99.5th percentile (:data:`PDF_PERCENTILE`), and a snapshot
     without loaded contacts gives None, not an error.
     """
+    picked, s_ref, note = pdf_snapshots(run, targets, tol, fallback)
+    if not math.isfinite(s_ref):
+        return {t: None for t in targets}, note
+    out = shared_bin_pdfs(picked, s_ref, int(bins), percentile=PDF_PERCENTILE, errors="none")
+    missing = [t for t, v in out.items() if v is None]
+    if missing:
+        note = (note + "; " if note else "") + "no snapshot at " + ", ".join(
+            f"{100 * t:.0f} %" for t in missing)
+    return out, note
+
+
+def pdf_snapshots(run: RunData, targets=PDF_POROSITIES, tol: float = 0.005,
+                  fallback: bool = True) -> tuple[dict, float, str]:
+    """The snapshots :func:`set_stress_pdfs` reads: ``({porosity: snapshot or None}, s_ref,
+    note)``, ``s_ref`` NaN (and the note saying why) where there is no reference."""
     res = run.results
     if res is None or not res.snapshots:
-        return {t: None for t in targets}, "no snapshots"
+        return {t: None for t in targets}, math.nan, "no snapshots"
     ref = snapshots_at_porosities(res, (REFERENCE_POROSITY,), tol)[REFERENCE_POROSITY]
     note = ""
     if ref is None:
         # nearest to porosity 1 within 1: the pressure-solution snapshot of highest porosity
         ref = snapshots_at_porosities(res, (1.0,), tol=1.0)[1.0]
         if ref is None:
-            return {t: None for t in targets}, "no pressure-solution snapshot"
+            return {t: None for t in targets}, math.nan, "no pressure-solution snapshot"
 
         note = (f"no snapshot near {100 * REFERENCE_POROSITY:.0f} %: s_ref from the snapshot "
                 f"at {100 * float(ref['porosity']):.2f} %")
@@ -245,7 +260,8 @@ def set_stress_pdfs(run: RunData, targets=PDF_POROSITIES, bins=40, tol: float = 
         # without loaded contacts gives NaN here (so no distribution at all) and no error
         s_ref = float(particle_stresses(ref).mean())
     except (ValueError, KeyError):
-        return {t: None for t in targets}, "the reference snapshot has no loaded contacts"
+        return ({t: None for t in targets}, math.nan,
+                "the reference snapshot has no loaded contacts")
     picked = snapshots_at_porosities(res, targets, tol)
     if fallback and sum(v is not None for v in picked.values()) < 2:
         # the run did not pass two of the targets: up to four snapshots over the range reached
@@ -256,12 +272,7 @@ def set_stress_pdfs(run: RunData, targets=PDF_POROSITIES, bins=40, tol: float = 
                 "fewer than two of " + ", ".join(f"{100 * t:.0f}" for t in targets)
                 + " % reached: distributions at " + ", ".join(f"{100 * t:.1f}" for t in picked)
                 + " % instead")
-    out = shared_bin_pdfs(picked, s_ref, int(bins), percentile=PDF_PERCENTILE, errors="none")
-    missing = [t for t, v in out.items() if v is None]
-    if missing:
-        note = (note + "; " if note else "") + "no snapshot at " + ", ".join(
-            f"{100 * t:.0f} %" for t in missing)
-    return out, note
+    return picked, s_ref, note
 
 
 def _spread(values: np.ndarray) -> float:
@@ -313,16 +324,14 @@ def _pdf_numbers(cv, run: RunData) -> tuple[list, dict]:
 
 
 def _omega_tail(run: RunData, count: int = 10) -> dict:
-    """How few contacts make omega, at the snapshots of the stress distributions:
+    """How few contacts make omega, at the snapshots of the stress distributions
+    (:func:`pdf_snapshots`):
     ``{porosity: {"contacts", "largest_share" (of the sum, the ``count`` largest terms),
     "median_over_mean"}}``.  A mean that a handful of contacts makes (fresh contacts,
     whose tiny area gives ``Fn,z / A^2`` thousands of times the median) crosses another
     run's many times over: this says how much."""
-    res = run.results
-    if res is None or not res.snapshots:
-        return {}
     out = {}
-    for t, snap in snapshots_at_porosities(res, PDF_POROSITIES, 0.005).items():
+    for t, snap in pdf_snapshots(run)[0].items():
         if snap is None:
             continue
         w = omega_terms(snap)

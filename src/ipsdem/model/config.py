@@ -263,6 +263,10 @@ class Until(_Model):
         return self
 
 
+#: the largest settle tolerance (kinetic energy per sphere over m g d), exclusive
+SETTLE_TOLERANCE_MAX = 0.1
+
+
 class Phase(_Model):
     """One stage of a run.
 
@@ -345,6 +349,13 @@ class Phase(_Model):
             raise ValueError(f"'high' ({self.high}) must exceed 'low' ({self.low})")
         if k == "settle" and (self.gravity_value <= 0.0):
             raise ValueError("a 'settle' phase needs gravity > 0")
+        too_coarse = self.tolerance is not None and self.tolerance >= SETTLE_TOLERANCE_MAX
+        if k == "settle" and too_coarse:
+            # a sphere falling freely for sqrt(2 d / g) has about m g d of kinetic energy:
+            # a threshold near it would take a sample still in the air for one at rest
+            raise ValueError(f"tolerance = {self.tolerance:g}: a settle phase's kinetic "
+                             f"energy threshold, as a fraction of m g d, must be below "
+                             f"{SETTLE_TOLERANCE_MAX:g}")
         if self.scaling is not None and not self.pressure_solution:
             raise ValueError(f"'scaling' ('{self.scaling}') chooses Z in a phase with pressure "
                              "solution on, and this phase has it off (pressure_solution = "

@@ -113,12 +113,14 @@ def new_figure(width: float = 6.4, height: float = 4.8) -> Figure:
 
 
 def save_figure(fig: Figure, out_dir, name: str, dpi: int = 150) -> list[Path]:
-    """Write ``out_dir/name.png`` and ``out_dir/name.pdf``; returns both paths."""
+    """Write ``out_dir/name.png`` and ``out_dir/name.pdf`` (without a creation date, so that
+    a figure drawn again from the same results is the same file); returns both paths."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / f"{name}.png", out_dir / f"{name}.pdf"]
     fig.savefig(paths[0], dpi=dpi)
-    fig.savefig(paths[1])
+    # no creation date, so that the same figure drawn again gives the same file
+    fig.savefig(paths[1], metadata={"CreationDate": None})
     return paths
 
 
