@@ -264,6 +264,23 @@ def test_the_friction_ratio_and_its_standard_error_over_the_stresses():
     assert "over 3 stress values" in n["label"]
 
 
+def test_each_samples_own_exponent_beside_the_fit_through_all():
+    from types import SimpleNamespace
+
+    from ipsdem.experiments.set_b import _by_sample
+
+    def run(stress, seed, n):
+        params = {"stress": stress, "seed": seed}
+        return SimpleNamespace(param=lambda key, default=None: params.get(key, default),
+                               rate_per_z=lambda p: stress ** n)
+
+    group = [run(s, seed, n) for seed, n in ((1, 1.0), (2, 1.1)) for s in (1e5, 3e5, 1e6)]
+    got = _by_sample(group, "stress", 0.305)
+    assert got["1"]["exponent"] == pytest.approx(1.0) and got["2"]["exponent"] == \
+        pytest.approx(1.1)
+    assert _by_sample(group[:3], "stress", 0.305) == {}  # one sample: nothing to add
+
+
 def test_a_runs_median_near_a_porosity_reads_the_creep_samples_only():
     from ipsdem.experiments.common import RunData
 

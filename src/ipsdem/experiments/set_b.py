@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from ipsdem.analysis.fits import power_law_fit
-from ipsdem.experiments.common import SetData, fmt, group_by, number, pick_porosity
+from ipsdem.experiments.common import SetData, fmt, group_by, number, pick_porosity, seed_of
 from ipsdem.experiments.paper_values import PAPER
 
 __all__ = ["exponent_numbers", "summary_b"]
@@ -84,6 +84,19 @@ def _friction_ratio(data: SetData, by_mu: dict, xkey: str, p: float, note: str,
     return n, {"porosity": p, "ratios": np.exp(diffs).tolist()}
 
 
+def _by_sample(group, xkey: str, p: float) -> dict:
+    """With several samples, the exponent of each alone, ``{seed: {"exponent", "stderr"}}``
+    (empty with one): what a set of one sample a setting, as the paper's, would give; the
+    spread between them is the scatter its fit's error does not hold."""
+    seeds = group_by(group, "seed") if len({seed_of(r) for r in group}) > 1 else {}
+    out = {}
+    for seed, runs in seeds.items():
+        if len(runs) >= 2:
+            _, _, value, stderr, _ = _exponent(runs, xkey, p, "")
+            out[f"{seed}"] = {"exponent": value, "stderr": stderr}
+    return out
+
+
 def _contact_state(group, p: float) -> dict:
     """Where the runs stand, the mean over them: the porosity they started creep from, and
     at the porosity ``p`` they are compared at the mean contact stress over the applied
@@ -132,7 +145,8 @@ def exponent_numbers(data: SetData, xkey: str, xname: str, paper_value, paper_st
                           note="; ".join(s for s in (note, extra) if s)))
         details[f"friction={fmt(mu)}"] = {
             "porosity": p, xkey: xs.tolist(), "rate_per_z": ys.tolist(),
-            "exponent": value, "stderr": stderr, **_contact_state(group, p)}
+            "exponent": value, "stderr": stderr, **_contact_state(group, p),
+            "by_sample": _by_sample(group, xkey, p)}
     if not by_mu:
         out.append(number(f"{xname}_exponent", label, math.nan, paper_value,
                           note="no run with a rate curve"))
