@@ -162,17 +162,13 @@ def window_config(key: str, level: float) -> tuple[str, dict, float] | None:
     if state is None:
         return None
     _, porosity, z = state
-    data = tomllib.loads((HERE / set_key / "configs" / f"{name}.toml").read_text())
-    ps = data["pressure_solution"]
-    target = float(ps["adaptive"]["inertial_number"]) / RATIO
-    ps["adaptive"]["inertial_number"] = target
-    ps["z"] = z / RATIO
+    whole_run, data, _ = check_config(set_key, name)  # the target already divided
+    data["pressure_solution"]["z"] = z / RATIO
     data["sample"] = {"source": "checkpoint", "path": str(path)}
     creep = dict(data["phase"][-1])
     creep["until"] = {"porosity": round(porosity - LEAD - WIDTH - 0.5 * LEAD, 6)}
     data["phase"] = [creep]
-    tag = f"{target:.0e}".replace("+", "")
-    return f"{name}_at{level:.2f}_I{tag}", data, porosity
+    return f"{name}_at{level:.2f}{whole_run[len(name):]}", data, porosity
 
 
 def window_ratio(reference, check, state_step: int, start: float) -> dict:
@@ -188,6 +184,14 @@ def window_ratio(reference, check, state_step: int, start: float) -> dict:
     return {"reference": rate_ref, "check": rate_chk, "check_over_reference": rate_chk / rate_ref}
 
 
+def _steps_to(series, first: int, end: float) -> int | None:
+    """The steps from step ``first`` until the porosity of ``series`` first lies at or below
+    ``end`` (None: not yet)."""
+    s, p = np.asarray(series["step"]), np.asarray(series["porosity"], dtype=float)
+    passed = s[(s >= first) & (p <= end)]
+    return int(passed[0]) - first if passed.size else None
+
+
 def compare_windows(key: str) -> dict | None:
     """One windows check's table: for each level with a state of the record's run and a
     finished window, the two mean rates* and their ratio.  A state the record does not
@@ -195,44 +199,39 @@ def compare_windows(key: str) -> dict | None:
     a window the record has not yet crept through waits."""
     set_key, name, levels = WINDOWS[key]
     record = HERE / set_key / f"{name}.h5"
+    if not record.exists():
+        return None
+    ref = read_results(record)
+    step, phi = np.asarray(ref["step"]), np.asarray(ref["porosity"], dtype=float)
     rows, stale = [], []
-    ref = read_results(record) if record.exists() else None
     for level in levels:
         made = window_config(key, level)
-        if made is None or ref is None:
+        if made is None:
             continue
         check_name, _, porosity = made
         path = OUT / f"{check_name}.h5"
         if not path.exists() or (chk := read_results(path)).status != "complete":
             continue
         state_step = creep_state(state_path(name, level))[0]
-        step, phi = np.asarray(ref["step"]), np.asarray(ref["porosity"], dtype=float)
         at = np.flatnonzero(step == state_step)
         if not at.size or phi[at[0]] != porosity:
             stale.append(level)
             continue
-        end = porosity - LEAD - WIDTH
         try:
             r = window_ratio(ref.timeseries, chk.timeseries, state_step, porosity)
         except ValueError:  # the record has not crept through the window yet
             continue
-
-        def steps_to_end(series, first):
-            s, p = np.asarray(series["step"]), np.asarray(series["porosity"], dtype=float)
-            passed = s[(s >= first) & (p <= end)]
-            return int(passed[0]) - first if passed.size else None
-
+        end = porosity - LEAD - WIDTH
         rows.append({"level": level, "porosity": porosity, "state_step": state_step,
                      **{k: _finite(v) for k, v in r.items()}, "check_run": check_name,
-                     "check_steps": steps_to_end(chk, 0),
-                     "reference_steps": steps_to_end(ref, state_step)})
+                     "check_steps": _steps_to(chk, 0, end),
+                     "reference_steps": _steps_to(ref, state_step, end)})
     rows = [r for r in rows if r["check_over_reference"] is not None]
     if not rows and not stale:
         return None
     logs = np.log10([r["check_over_reference"] for r in rows])
-    config = tomllib.loads((HERE / set_key / "configs" / f"{name}.toml").read_text())
     return {"check": key, "kind": "windows", "set": set_key, "run": name,
-            "target": float(config["pressure_solution"]["adaptive"]["inertial_number"]),
+            "target": check_config(set_key, name)[2] * RATIO,
             "lead": LEAD, "width": WIDTH, "rows": rows, "stale_levels": stale,
             "mean_log10_ratio": _finite(float(np.mean(logs))) if logs.size else None,
             "sd_log10_ratio": _finite(float(np.std(logs, ddof=1))) if logs.size > 1 else None}

@@ -34,7 +34,8 @@ def manifest_of(set_dir: Path, names=None) -> dict | None:
         return None
     manifest = provisional_manifest(plan(set_dir.name), set_dir)
     if names is not None:
-        manifest["runs"] = [r for r in manifest["runs"] if r["name"] in set(names)]
+        keep = set(names)
+        manifest["runs"] = [r for r in manifest["runs"] if r["name"] in keep]
     return manifest
 
 

@@ -40,15 +40,17 @@ def write_configs(p: SetPlan, out_dir: Path) -> list[Path]:
     return paths
 
 
-def _recorded(results: Path) -> tuple[int | None, float | None]:
+def _recorded(results: Path, info=None) -> tuple[int | None, float | None]:
     """A results file's last step and its run's wall time over all its calls (None where
-    the file, or the attribute, is missing)."""
+    the file, or the attribute, is missing); ``info``, its :func:`read_info` where already
+    read."""
     from ipsdem.io.results import ResultsError, read_info
 
-    try:  # through io: the last step and the attribute, not the time series
-        info = read_info(results)
-    except ResultsError:
-        return None, None
+    if info is None:
+        try:  # through io: the last step and the attribute, not the time series
+            info = read_info(results)
+        except ResultsError:
+            return None, None
     if info.steps is None:  # no step series: as a file without it always was, unknown
         return None, None
     return info.steps, info.wall_seconds
@@ -73,11 +75,11 @@ def _wall(res, earlier: float | None) -> float:
     return res.seconds
 
 
-def _entry(r, out_dir: Path, status: str, error, wall: float) -> dict:
+def _entry(r, out_dir: Path, status: str, error, wall: float, info=None) -> dict:
     """One run's line of the manifest; its wall time over all its calls is the one its
-    results file recorded, else ``wall``."""
+    results file recorded, else ``wall`` (``info``: the file's, where already read)."""
     results = out_dir / f"{r.name}.h5"
-    steps, recorded = _recorded(results)
+    steps, recorded = _recorded(results, info)
     return {"name": r.name, "results": results.name, "params": r.params, "status": status,
             "error": error, "wall_seconds": recorded if recorded is not None else wall,
             "steps": steps}
@@ -108,11 +110,11 @@ def provisional_manifest(p: SetPlan, out_dir: Path) -> dict:
     runs = []
     for r in p.runs:
         try:
-            status = read_info(out_dir / f"{r.name}.h5").status
+            info = read_info(out_dir / f"{r.name}.h5")
         except ResultsError:  # not started
             continue
-        if status == "complete":
-            runs.append(_entry(r, out_dir, status, None, 0.0))
+        if info.status == "complete":
+            runs.append(_entry(r, out_dir, info.status, None, 0.0, info))
     return {"set": p.key, "quick": p.quick, "title": p.title, "runs": runs, "real": p.real,
             "provisional": {"complete": len(runs), "planned": len(p.runs)}}
 

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from ipsdem.analysis.fits import power_law_fit
-from ipsdem.experiments.common import SetData, fmt, group_by, number, pick_porosity, seed_of
+from ipsdem.experiments.common import SetData, fmt, group_by, number, pick_porosity
 from ipsdem.experiments.paper_values import PAPER
 
 __all__ = ["exponent_numbers", "summary_b"]
@@ -88,7 +88,9 @@ def _by_sample(group, xkey: str, p: float) -> dict:
     """With several samples, the exponent of each alone, ``{seed: {"exponent", "stderr"}}``
     (empty with one): what a set of one sample a setting, as the paper's, would give; the
     spread between them is the scatter its fit's error does not hold."""
-    seeds = group_by(group, "seed") if len({seed_of(r) for r in group}) > 1 else {}
+    seeds = group_by(group, "seed")
+    if len(seeds) < 2:
+        return {}
     out = {}
     for seed, runs in seeds.items():
         if len(runs) >= 2:
