@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -59,6 +60,31 @@ def steps_table(path: Path) -> dict:
             "porosity": [float(res["porosity"][0]), float(res["porosity"][-1])]}
 
 
+def _mean(values: list[float]) -> dict:
+    """Mean, standard error over the samples (nan for one), and the values."""
+    v = np.asarray(values, dtype=float)
+    err = float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else math.nan
+    return {"mean": float(v.mean()), "stderr": err, "samples": int(v.size),
+            "each": v.tolist()}
+
+
+def over_seeds(table: dict) -> dict:
+    """``a - b`` of each case over the seeds that have it, and the difference with pressure
+    solution minus dry, paired by seed (the two share their sample, so the pairing takes
+    the sample's own scatter out of the difference)."""
+    by_case: dict[str, dict[str, float]] = {}
+    for name, row in table.items():
+        seed, case = name.split("/")
+        if row["a_minus_b"] is not None:
+            by_case.setdefault(case.removesuffix("_steps"), {})[seed] = row["a_minus_b"]["value"]
+    out = {case: _mean(list(v.values())) for case, v in sorted(by_case.items())}
+    both = sorted(set(by_case.get("ps", {})) & set(by_case.get("dry", {})))
+    if both:
+        out["ps_minus_dry"] = _mean([by_case["ps"][s] - by_case["dry"][s] for s in both])
+        out["ps_minus_dry"]["seeds"] = both
+    return out
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--size", type=float, default=8.0)
@@ -86,7 +112,9 @@ def main(argv=None) -> None:
         print(case.name, case.status, case.detail or case.error or "")
     table = {name: steps_table(out / f"{name}.h5") for name, _ in cases
              if name.endswith("_steps") and (out / f"{name}.h5").exists()}
-    (out / "steady_steps.json").write_text(json.dumps(table, indent=1))
+    summary = over_seeds(table)
+    (out / "steady_steps.json").write_text(json.dumps({"runs": table, "over_seeds": summary},
+                                                      indent=1))
     v0 = shear_velocity(args.i0)
     print(f"I0 velocity {v0:.4g} m/s, slow step {args.ratio:g} of it; model Z {args.z:g}")
     print("| case | steady friction I0, slow, I0 | a - b | porosity, start -> end |")
@@ -97,6 +125,10 @@ def main(argv=None) -> None:
         abs_ = "-" if ab is None else f"{ab['value']:.4f} +- {ab['stderr']:.4f}"
         p0, p1 = row["porosity"]
         print(f"| {name} | {mus} | {abs_} | {100 * p0:.2f} -> {100 * p1:.2f} % |")
+    print("\n| a - b over the seeds | mean +- stderr | samples |")
+    print("|---|---|---|")
+    for case, row in summary.items():
+        print(f"| {case} | {row['mean']:.4f} +- {row['stderr']:.4f} | {row['samples']} |")
 
 
 if __name__ == "__main__":
