@@ -475,3 +475,24 @@ name = "load"''').replace("damping = 0.1\n", "damping = 0.1\nnormal_stiffness = 
     assert [effective_phase(shown, k) for k in range(4)] == \
         [effective_phase(original, k) for k in range(4)]
     assert shown.model_copy(update={"phase": original.phase}) == original
+
+
+def test_check_shows_what_the_run_sets_from_the_sample(tmp_path):
+    """The time step, skin and servo gain depend on the sample: `ipsdem check` prints them
+    as comments after the configuration, at the values the run uses, and the output
+    still reads back as the same configuration."""
+    text = lattice_config(nx=3, ny=3, nz=3)
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    result = CliRunner().invoke(main, ["check", str(path)])
+    assert result.exit_code == 0, result.output
+    sim = Simulation(loads_config(text))
+    d = sim.derived
+    comments = [line for line in result.output.splitlines() if line.startswith("#")]
+    shown = "\n".join(comments)
+    assert "27 spheres" in shown
+    assert f"run.dt = {d.dt:.6g} s" in shown and f"run.skin = {d.skin:.6g} m" in shown
+    assert f"servo.integral_steps = {d.integral_steps}" in shown
+    # the comments close the output, which reads back as a configuration
+    assert result.output.rstrip().splitlines()[-len(comments):] == comments
+    assert loads_config(result.output) == loads_config(loads_config(text).to_effective_toml())

@@ -255,17 +255,20 @@ def export(results: Path, vtk_dir: Path | None, lammps_file: Path | None,
 def check(config: Path) -> None:
     """Validate CONFIG without running it; print the full configuration with defaults.
 
-    Each phase is shown with the keys that apply to its kind, at their effective values.
+    Each phase is shown with the keys that apply to its kind, at their effective values;
+    the values the run sets from the sample (time step, skin, servo gain, ...) follow as
+    comments.
     """
     from ipsdem.model.config import ConfigError, load_config
-    from ipsdem.runs.simulation import prepare
+    from ipsdem.runs.simulation import describe_derived, prepare
 
     try:
         cfg = load_config(config)
-        prepare(cfg)  # the sample and the geometry, as ``run`` reads them before its work
+        # the sample and the geometry, as ``run`` reads them before its work
+        _, _, r, box, derived = prepare(cfg)
     except ConfigError as err:
         raise click.ClickException(f"{config}: {err}") from None
-    click.echo(cfg.to_effective_toml(), nl=False)
+    click.echo(cfg.to_effective_toml() + describe_derived(cfg, r, box, derived), nl=False)
 
 
 if __name__ == "__main__":  # pragma: no cover

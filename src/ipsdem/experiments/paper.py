@@ -144,8 +144,8 @@ def run_set(p: SetPlan, out_dir: Path, scheduler=None, workers=None,
 @click.command("paper")
 @click.argument("set_key", metavar="SET", type=click.Choice(sorted(SETS), case_sensitive=False))
 @click.option("--quick", is_flag=True,
-              help="The same set smaller (fewer spheres, fewer settings, two or three "
-                   "samples of each) to the paper's end porosities: minutes.")
+              help="The same set smaller (fewer spheres, fewer settings, two samples of "
+                   "each, three for D) to the paper's end porosities: minutes.")
 @click.option("-o", "--output", "out_dir", type=click.Path(file_okay=False, path_type=Path),
               default=None, help="Directory for configs, results, figures and summary "
                                  "(default: paper-SET or paper-SET-quick).")

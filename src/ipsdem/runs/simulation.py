@@ -348,6 +348,27 @@ def prepare(cfg: Config, rng: np.random.Generator | None = None):
     return start, x, r, box, derived
 
 
+def describe_derived(cfg: Config, r: np.ndarray, box: np.ndarray, d: Derived) -> str:
+    """What the run sets from the sample, as TOML comments for ``ipsdem check`` (comments,
+    so that the printed configuration still reads back as one that runs the same)."""
+    lateral = (f"periodic box {box[P.LX]:g} x {box[P.LY]:g} m"
+               if int(box[P.LATERAL]) == P.LATERAL_PERIODIC
+               else f"cylinder of radius {box[P.RCYL]:g} m")
+    max_speed = cfg.run.max_speed or 0.1 * d.r_min / d.dt
+    lines = [
+        f"{len(r)} spheres, radius {float(r.min()):.6g} to {float(r.max()):.6g} m "
+        f"(mean {d.r_mean:.6g} m)",
+        f"domain: {lateral}, bottom plane at {box[P.ZBOT]:.6g} m, top plane at "
+        f"{box[P.ZTOP]:.6g} m",
+        f"run.dt = {d.dt:.6g} s (t_c = sqrt(m_min / k_max) = {d.t_c:.6g} s)",
+        f"run.skin = {d.skin:.6g} m, run.list_margin = {d.margin:.6g} m, "
+        f"run.max_speed = {max_speed:.6g} m/s",
+        f"servo: gain {d.gain:.6g} m/(Pa s), servo.integral_steps = {d.integral_steps}",
+    ]
+    return "\n# set from the sample when the run starts:\n" + "".join(
+        f"#   {line}\n" for line in lines)
+
+
 def run_kernels(n: int, random: bool = False) -> list:
     """The compiled kernels that every run of ``n`` spheres calls from Python as it starts:
     the time-step loop for its size (:func:`ipsdem.engine.timestep.kernel`), the neighbour lists
