@@ -1,9 +1,29 @@
+import importlib.util
+import sys
+from pathlib import Path
+
 import numba
 import numpy as np
 import pytest
 import tomli_w
 
 from ipsdem.model.config import loads_config
+
+
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
+
+
+def load_study(name: str):
+    """A script of ``studies/`` as a module (the folder on the path while it loads, since
+    the scripts import each other)."""
+    sys.path.insert(0, str(STUDIES))
+    try:
+        spec = importlib.util.spec_from_file_location(name, STUDIES / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(STUDIES))
+    return module
 
 
 def lattice_config(nx=4, ny=4, nz=6, radius=1.0, stress=1e6, extra_phases="", damping=0.1,

@@ -1,29 +1,16 @@
 """studies/gouge_long_holds.py: its configurations (adaptive holds between fixed-Z slides)
 and its reading of the holds, on a synthetic series."""
 
-import importlib.util
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import load_study
 from ipsdem.model.config import effective_phase, parse_config
-
-STUDIES = Path(__file__).resolve().parents[1] / "studies"
-
 
 @pytest.fixture(scope="module")
 def study():
-    sys.path.insert(0, str(STUDIES))
-    try:
-        spec = importlib.util.spec_from_file_location("gouge_long_holds",
-                                                      STUDIES / "gouge_long_holds.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(STUDIES))
-    return module
+    return load_study("gouge_long_holds")
 
 
 def test_the_holds_adapt_and_the_slides_keep_the_papers_z(study):

@@ -1,29 +1,16 @@
 """studies/gouge_steady_steps.py: its steps' configuration and its reading of ``a - b``
 over seeds, on a synthetic table."""
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import pytest
 
+from conftest import load_study
 from ipsdem.model.config import parse_config
-
-STUDIES = Path(__file__).resolve().parents[1] / "studies"
-
 
 @pytest.fixture(scope="module")
 def study():
-    sys.path.insert(0, str(STUDIES))
-    try:
-        spec = importlib.util.spec_from_file_location("gouge_steady_steps",
-                                                      STUDIES / "gouge_steady_steps.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(STUDIES))
-    return module
+    return load_study("gouge_steady_steps")
 
 
 def _row(ab):

@@ -1,6 +1,5 @@
 """The quasi-static study of studies/quasi_static.py, end to end on a small sample."""
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -9,9 +8,9 @@ import numpy as np
 import pytest
 import tomli_w
 
+from conftest import load_study
 from ipsdem.model.config import loads_config
 
-ROOT = Path(__file__).resolve().parents[1]
 SMALL = """
 [sample]
 source = "random"
@@ -41,11 +40,7 @@ sample_every = 1000
 
 @pytest.fixture(scope="module")
 def study():
-    spec = importlib.util.spec_from_file_location("quasi_static",
-                                                  ROOT / "studies" / "quasi_static.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_study("quasi_static")
 
 
 def stage_args(study, tmp_path, **settings):
