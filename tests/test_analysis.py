@@ -36,6 +36,7 @@ from ipsdem.analysis import (
     strain_rate_vs_porosity,
     stress_exponent,
     stress_pdfs,
+    time_to_porosity,
     window_rate,
 )
 from ipsdem.io.results import Results
@@ -169,6 +170,29 @@ def test_rate_at_porosity_arrays_results_and_units():
     # the precompaction alone, chosen by name, is a different (cycling) series
     assert select_samples(res, "precompact").sum() == 200
     assert select_samples(res, "all").all()
+
+
+def test_time_to_porosity_is_the_first_passage_from_the_start_of_pressure_solution():
+    """On the relaxation law, t(phi) = -tau ln((phi - phi_inf) / (phi0 - phi_inf)) from the
+    first sample with pressure solution on (the precompaction before it, which crosses the
+    same levels, is left out); NaN above the start and below the lowest porosity."""
+    res = make_results(z=1e-13, sigma=1e6, real_radius=2.0, z_real=1e-20)
+    targets = np.array([0.38, 0.30, 0.26])
+    exact = -TAU * np.log((targets - PHI_INF) / (PHI0 - PHI_INF))
+    np.testing.assert_allclose(time_to_porosity(res, targets, "model"), exact, rtol=1e-6)
+    np.testing.assert_allclose(time_to_porosity(res, targets, "star"), exact * 1e-13 * 1e6,
+                               rtol=1e-6)
+    real = time_to_porosity(res, targets, "real")
+    np.testing.assert_allclose(real, exact * 1e-13 / (1e-20 / 8.0), rtol=1e-6)
+    out = time_to_porosity(res, [0.45, 0.2, 0.30], "model")
+    assert math.isnan(out[0]) and math.isnan(out[1]) and out[2] == pytest.approx(exact[1])
+    assert isinstance(time_to_porosity(res, 0.3, "model"), float)
+    # noise: the first passage of the running minimum comes early, never late
+    rng = np.random.default_rng(3)
+    noisy = dict(res.timeseries, porosity=res.timeseries["porosity"]
+                 + np.where(res.timeseries["z_model"] > 0, rng.normal(0, 2e-5, T.size + 200), 0))
+    early = time_to_porosity(noisy, targets, "model")
+    assert np.all(early <= exact + 1e-9) and np.all(early > exact - 1.0)
 
 
 def test_rate_at_porosity_real_needs_time_real():

@@ -63,6 +63,25 @@ def test_the_record_gives_its_tables_numbers(entry, tmp_path):
             < entry["runs"]
 
 
+@pytest.mark.skipif(not (ROOT / "A" / "manifest.json").exists(), reason="set A not finished")
+def test_set_as_real_times_agree_with_its_runs_real_clock():
+    """Set A's real time to the experiments' porosity, from t* for the mean Z_d, is the
+    time on the run's own real clock (written as it ran, from its [pressure_solution.real]);
+    the low and high Z_d scale it by their ratio."""
+    from ipsdem.analysis.rates import time_to_porosity
+    from ipsdem.experiments.set_a import real_times_to
+    from ipsdem.model.kinetics import z_from_material
+
+    data = load_set(ROOT / "A")
+    run = data.usable[0]
+    times = real_times_to(data, run, 0.3073)
+    assert times["mean"] == pytest.approx(time_to_porosity(run.results, 0.3073, "real"),
+                                          rel=1e-9)
+    z = {est: z_from_material("halite", 313.15, est) for est in times}
+    assert times["low"] / times["mean"] == pytest.approx(z["mean"] / z["low"], rel=1e-12)
+    assert times["low"] > times["mean"] > times["high"]
+
+
 def test_the_readme_shows_the_table():
     """table.py writes README.md's table from table.json (they cannot drift apart)."""
     table = _table()

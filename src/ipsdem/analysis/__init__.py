@@ -21,6 +21,7 @@ from ipsdem.analysis.rates import (
     smooth_log,
     strain_from_porosity,
     strain_rate_vs_porosity,
+    time_to_porosity,
     window_rate,
 )
 from ipsdem.analysis.simple_cubic import (
@@ -62,6 +63,7 @@ __all__ = [
     "smooth_log",
     "strain_from_porosity",
     "strain_rate_vs_porosity",
+    "time_to_porosity",
     "window_rate",
     # fits
     "FIT_POROSITY",

@@ -357,3 +357,29 @@ def rate_at_porosity(source, porosities, units: str = "model", *, bins=None,
         curve = rate_curve(source, units, bins=bins, window=window, polyorder=polyorder,
                            phase=phase)
     return interp_log_rate(curve.porosity, curve.rate, porosities)
+
+
+def time_to_porosity(source, porosities, units: str = "star", phase=None):
+    """The time on a clock from the first analysed sample until the porosity first falls to
+    each of ``porosities`` (the first passage of its running minimum, interpolated as the
+    rate's edges are: module docstring, step 1; derived); NaN for a porosity the run did
+    not reach or started below.
+
+    ``source`` a Results object or time-series mapping, ``units`` its clock (``"model"`` s,
+    ``"star"``, ``"real"`` s), ``phase`` the samples (:func:`select_samples`: by default
+    those with pressure solution on).  Returns the shape of ``porosities``.
+    """
+    ts = timeseries_of(source)
+    mask = select_samples(source, phase)
+    phi = np.asarray(ts["porosity"], dtype=float)[mask]
+    t = _clock(ts, units)[mask]
+    q = np.asarray(porosities, dtype=float)
+    out = np.full(q.shape, np.nan).ravel()
+    if phi.size >= 2:
+        flat = q.ravel()
+        inside = (flat < phi[0]) & (flat >= np.min(phi))
+        if inside.any():
+            (at,) = _crossings(phi, (t,), flat[inside])
+            out[inside] = at - t[0]
+    out = out.reshape(q.shape)
+    return float(out) if out.ndim == 0 else out

@@ -34,7 +34,10 @@ SET_A_REAL = {"radius": 31.5e-6, "temperature": 313.15, "material": "halite"}
 #: difference.  ``final_porosity``: where the paper's runs end.
 PAPER = {
     "A": {"start_porosity": 0.404, "final_porosity": 0.30, "sister_spread": 0.01,
-          "sister_porosity": 0.32, "compare_range": (0.30, 0.37)},
+          "sister_porosity": 0.32, "compare_range": (0.30, 0.37),
+          # the six experiments: 30.73 +- 2.02 % after about 1 h, from about 43 % (paper 4)
+          "experiment_porosity": 0.3073, "experiment_porosity_sd": 0.0202,
+          "experiment_time": 3600.0},
     "B": {"porosity": FIT_POROSITY, "stress_exponent": 1.004, "stress_exponent_stderr": 0.001,
           "friction_ratio": 3.0, "final_porosity": 0.30},
     "C": {"porosity": FIT_POROSITY, "grain_size_exponent": -3.0, "final_porosity": 0.30},

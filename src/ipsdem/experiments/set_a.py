@@ -1,9 +1,10 @@
 """Set A's numbers: the comparison with wet halite in real units (docs/model.md 12).
 
-Per run: the porosity at the start of pressure solution and the lowest one reached, and
-the real strain rate for the low, mean and high Z_d of wet halite at porosities in the
-paper's 30-37 % range, beside the simple cubic model (docs/model.md 10); for sister
-samples (runs with the same parameters), the spread of their rates.
+Per run: the porosity at the start of pressure solution and the lowest one reached, the
+real strain rate for the low, mean and high Z_d of wet halite at porosities in the
+paper's 30-37 % range, beside the simple cubic model (docs/model.md 10), and the real time
+each Z_d takes to the experiments' final porosity, beside their hour; for sister samples
+(runs with the same parameters), the spread of their rates.
 """
 
 from __future__ import annotations
@@ -13,9 +14,11 @@ import math
 
 import numpy as np
 
+from ipsdem.analysis.rates import time_to_porosity
 from ipsdem.analysis.statistics import ESTIMATES, analytical_curve, real_units_from_star
 from ipsdem.experiments.common import RunData, SetData, number, pick_porosity
 from ipsdem.experiments.paper_values import PAPER, SET_A_REAL
+from ipsdem.model.kinetics import z_from_material
 
 __all__ = ["SET_A_POROSITIES", "analytical_rates", "real_rates", "summary_a"]
 
@@ -60,6 +63,38 @@ def analytical_rates(data: SetData, run: RunData, porosity) -> dict:
                             material=real["material"])
 
 
+def real_times_to(data: SetData, run: RunData, porosity: float) -> dict:
+    """``{estimate: seconds}``: the real time from the start of pressure solution until the
+    run's porosity first falls to ``porosity``, for the low, mean and high Z_d:
+    ``t_real = t* r_real^3 / (Z_d sigma)`` (docs/model.md 7.1; NaN where not reached)."""
+    real = _real(data)
+    t_star = time_to_porosity(run.results, porosity, "star")
+    return {est: t_star * real["radius"] ** 3
+            / (z_from_material(real["material"], real["temperature"], est) * run.stress)
+            for est in ESTIMATES}
+
+
+def _time_numbers(data: SetData, run: RunData, tag: str) -> tuple[list, dict]:
+    """The real time to the experiments' final porosity for each Z_d, beside their hour."""
+    paper = PAPER["A"]
+    target, sd = paper["experiment_porosity"], paper["experiment_porosity_sd"]
+    hours = paper["experiment_time"] / 3600.0
+    times = real_times_to(data, run, target)
+    out = []
+    for est, seconds in times.items():
+        note = ("" if math.isfinite(seconds) else
+                f"not reached: the run went from {100 * run.start_porosity:.2f} to "
+                f"{100 * run.min_porosity:.2f} %")
+        out.append(number(
+            f"real_time_to_{target:.4f}_{est}{tag}",
+            f"real time from the start of pressure solution to {100 * target:.2f} %, "
+            f"{est} Z_d{tag}", seconds, paper["experiment_time"], unit="s", porosity=target,
+            note=note + ("; " if note else "") +
+            f"the experiments: {100 * target:.2f} +- {100 * sd:.2f} % after about "
+            f"{hours:g} h, from about 43 % (this run: from {100 * run.start_porosity:.2f} %)"))
+    return out, {f"{target:.4f}": times}
+
+
 def _run_numbers(data: SetData, run: RunData, tag: str) -> tuple[list, dict]:
     """One run's start and end porosity and its real rates: ``(numbers, details)``."""
     paper = PAPER["A"]
@@ -98,7 +133,8 @@ def _run_numbers(data: SetData, run: RunData, tag: str) -> tuple[list, dict]:
                "simple_cubic": {est: {f"{p:.2f}": float(v) for p, v in
                                       zip(SET_A_POROSITIES, ana[est])}
                                 for est in ana}}
-    return out, details
+    times, details["real_time_to"] = _time_numbers(data, run, tag)
+    return out + times, details
 
 
 def _sister_numbers(runs) -> list:
