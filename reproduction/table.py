@@ -75,7 +75,11 @@ def _clean(x):
 def _fmt(value, unit: str, digits: int = 4) -> str:
     if value is None or not math.isfinite(value):
         return "-"
-    return f"{100 * value:.{digits - 2}f} %" if unit == "porosity" else f"{value:.{digits}g}"
+    if unit == "porosity":
+        return f"{100 * value:.{digits - 2}f} %"
+    if unit == "s":  # a real time: minutes read better than thousands of seconds
+        return f"{value / 60:.{digits - 1}g} min"
+    return f"{value:.{digits}g}"
 
 
 def markdown(table: dict) -> str:
