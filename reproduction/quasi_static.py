@@ -164,7 +164,11 @@ def window_config(key: str, level: float) -> tuple[str, dict, float] | None:
     _, porosity, z = state
     whole_run, data, _ = check_config(set_key, name)  # the target already divided
     data["pressure_solution"]["z"] = z / RATIO
-    data["sample"] = {"source": "checkpoint", "path": str(path)}
+    # relative to the folder the window's config is written to, so that the record names
+    # no machine's path (parse it with ``base_dir=OUT``)
+    data["sample"] = {"source": "checkpoint",
+                      "path": (path.relative_to(OUT).as_posix() if path.is_relative_to(OUT)
+                               else str(path))}
     creep = dict(data["phase"][-1])
     creep["until"] = {"porosity": round(porosity - LEAD - WIDTH - 0.5 * LEAD, 6)}
     data["phase"] = [creep]
@@ -371,7 +375,7 @@ def run(keys, workers: int | None) -> None:
                 print(f"{key}: no state kept for {100 * level:.0f} % yet "
                       "(--keep-states beside the record's run)")
                 continue
-            cases.append((made[0], parse_config(made[1])))
+            cases.append((made[0], parse_config(made[1], base_dir=OUT)))
     if cases:
         print(outcome_table(run_sweep(cases, OUT, workers=workers, progress=True)))
 

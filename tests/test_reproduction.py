@@ -130,7 +130,8 @@ def test_the_quasi_static_check_gives_its_table():
         assert [r["porosity"] for r in got["rows"]] == [r["porosity"] for r in kept["rows"]]
         for a, b in zip(got["rows"], kept["rows"]):
             for k, value in b.items():
-                assert a[k] == (value if value is None else pytest.approx(value, rel=1e-9)), k
+                exact = value is None or isinstance(value, str)
+                assert a[k] == (value if exact else pytest.approx(value, rel=1e-9)), k
         assert got.get("runs") == kept.get("runs")
     assert qs.markdown(table) in (ROOT / "README.md").read_text()
 
@@ -185,6 +186,14 @@ def test_a_window_from_a_kept_state_changes_the_sample_phases_target_and_z(tmp_p
     assert data["pressure_solution"]["adaptive"]["inertial_number"] == pytest.approx(
         ref["pressure_solution"]["adaptive"]["inertial_number"] / qs.RATIO)
     assert data["sample"] == {"source": "checkpoint", "path": str(qs.state_path(name, 0.35))}
+    # a state under the record's folder is named relative to it, as the windows' configs
+    # are committed
+    monkeypatch.setattr(qs, "STATES", qs.OUT / "states")
+    kept = qs.state_path(name, 0.35)
+    assert kept.exists()  # committed with the record
+    _, data, _ = qs.window_config("EW", 0.35)
+    assert data["sample"]["path"] == "states/" + kept.name
+    assert Path(qs.parse_config(data, base_dir=qs.OUT).sample.path) == kept
     (creep,) = data["phase"]
     assert creep["until"]["porosity"] < porosity - qs.LEAD - qs.WIDTH
     assert {k: v for k, v in creep.items() if k != "until"} == \
