@@ -1,12 +1,12 @@
 """studies/gouge_long_holds.py: its configurations (adaptive holds between fixed-Z slides)
 and its reading of the holds, on a synthetic series."""
 
-
 import numpy as np
 import pytest
 
 from conftest import load_study
 from ipsdem.model.config import effective_phase, parse_config
+
 
 @pytest.fixture(scope="module")
 def study():

@@ -8,6 +8,7 @@ import pytest
 from conftest import load_study
 from ipsdem.model.config import parse_config
 
+
 @pytest.fixture(scope="module")
 def study():
     return load_study("gouge_steady_steps")

@@ -354,7 +354,7 @@ def describe_derived(cfg: Config, r: np.ndarray, box: np.ndarray, d: Derived) ->
     lateral = (f"periodic box {box[P.LX]:g} x {box[P.LY]:g} m"
                if int(box[P.LATERAL]) == P.LATERAL_PERIODIC
                else f"cylinder of radius {box[P.RCYL]:g} m")
-    max_speed = cfg.run.max_speed or 0.1 * d.r_min / d.dt
+    max_speed = Model.from_config(cfg, d).guards.max_speed  # the run's own default
     lines = [
         f"{len(r)} spheres, radius {float(r.min()):.6g} to {float(r.max()):.6g} m "
         f"(mean {d.r_mean:.6g} m)",
