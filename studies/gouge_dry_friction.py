@@ -10,7 +10,7 @@ step is the mean over its second half with the standard error of batch means
 (``ipsdem.analysis.friction.steady_friction``). Two lateral sizes at one thickness test
 that the friction does not depend on the layer's size.
 
-    python studies/gouge_dry_friction.py --sizes 8,11 --seeds 1,2 --inertial 1e-2,3e-3,1e-3,3e-4 --workers 2
+    python studies/gouge_dry_friction.py --sizes 8,11 --seeds 1,2,3,4 --inertial 1e-2,3e-3,1e-3,3e-4 --workers 2
 
 Runs go to ``studies/runs/gouge_dry/`` (``-o``); running again continues them. The table
 printed at the end is what studies/README.md quotes.

@@ -10,12 +10,15 @@ the diffusion law at the fixed model Z ``--z`` in every shear phase, as in
 2. ``steps``: from the run-in's final state (its checkpoint), ``I0`` for ``--strain / 2``,
    then ``I0 * --ratio`` and ``I0`` again for ``--strain`` each.
 
-``a - b`` is the slope of the three steady frictions against ``ln v``: with two points at
-``I0`` on either side of the slow step, the least-squares slope is the slow step's friction
-against the mean of the two, which takes out a drift of the friction linear in time
-(derived).
+``a - b`` is the slope of the three steady frictions against ``ln v``
+(``ipsdem.analysis.friction.a_minus_b``, weighted by their standard errors). With two
+points at ``I0`` on either side of the slow step, the unweighted slope is the slow step's
+friction against the mean of the two, over ``ln 0.3``, from which a drift of the friction
+linear in shear strain nearly cancels: the mean strain of the two fast steps' averaging
+windows is 1.31 from the start of the steps, the slow step's 1.25 (derived). A drift
+linear in time does not: the slow step lasts three times as long.
 
-    python studies/gouge_steady_steps.py --seeds 1 --workers 2
+    python studies/gouge_steady_steps.py --seeds 1,2,3,4,5,6,7,8,9,10 --workers 2
 
 Runs go to ``studies/runs/gouge_steady/`` (``-o``); running again continues them.
 """
@@ -32,7 +35,7 @@ import numpy as np
 import ipsdem
 from gouge_dry_friction import shear_velocity
 from gouge_rate_dependence import rate_config
-from ipsdem.analysis.friction import a_minus_b, steady_friction
+from ipsdem.analysis.friction import a_minus_b, segments, steady_friction
 from ipsdem.model.config import parse_config
 from ipsdem.runs.sweep import run_sweep
 
@@ -51,13 +54,39 @@ def steps_config(runin: dict, source: str, i0: float, ratio: float, strain: floa
     return cfg
 
 
+def step_porosity(porosity, velocity, fraction: float = 0.5) -> list[float]:
+    """The mean porosity of each sliding step over the same last ``fraction`` of its
+    samples as its steady friction (``steady_friction``)."""
+    phi = np.asarray(porosity, dtype=float)
+    out = []
+    for seg in segments(velocity):
+        if seg.velocity != 0.0:
+            n = seg.stop - seg.start
+            out.append(float(phi[seg.stop - max(1, int(round(fraction * n))):seg.stop].mean()))
+    return out
+
+
 def steps_table(path: Path) -> dict:
     res = ipsdem.read_results(path)
     steady = steady_friction(res["friction"], res["load_velocity"])
     ab = a_minus_b(steady) if len(steady) >= 2 else None
     return {"steady": [s._asdict() for s in steady],
             "a_minus_b": None if ab is None else ab._asdict(),
-            "porosity": [float(res["porosity"][0]), float(res["porosity"][-1])]}
+            "porosity": [float(res["porosity"][0]), float(res["porosity"][-1])],
+            "step_porosity": step_porosity(res["porosity"], res["load_velocity"])}
+
+
+def slow_step_offset(values: list[float]) -> float:
+    """The slow step's value less the mean of the two fast ones around it (what the
+    three-step least-squares slope of ``a - b`` is made of, derived)."""
+    fast0, slow, fast1 = values
+    return slow - 0.5 * (fast0 + fast1)
+
+
+def fast_step_change(values: list[float]) -> float:
+    """The second fast step's value less the first's: the change at one velocity across
+    the slow step (with pressure solution, from a denser layer)."""
+    return values[2] - values[0]
 
 
 def _mean(values: list[float]) -> dict:
@@ -82,7 +111,30 @@ def over_seeds(table: dict) -> dict:
     if both:
         out["ps_minus_dry"] = _mean([by_case["ps"][s] - by_case["dry"][s] for s in both])
         out["ps_minus_dry"]["seeds"] = both
+    # the response of porosity and friction to the slow step (compaction shows as a
+    # negative offset), and their change from the first fast step to the second
+    for case in ("dry", "ps"):
+        rows = [row for name, row in sorted(table.items())
+                if name.split("/")[1].removesuffix("_steps") == case
+                and len(row.get("step_porosity", [])) == 3 and len(row["steady"]) == 3]
+        if not rows:
+            continue
+        mus = [[st["friction"] for st in row["steady"]] for row in rows]
+        phis = [row["step_porosity"] for row in rows]
+        out[f"{case}_slow_porosity"] = _mean([slow_step_offset(p) for p in phis])
+        out[f"{case}_slow_friction"] = _mean([slow_step_offset(m) for m in mus])
+        out[f"{case}_fast_porosity_change"] = _mean([fast_step_change(p) for p in phis])
+        out[f"{case}_fast_friction_change"] = _mean([fast_step_change(m) for m in mus])
     return out
+
+
+#: the entries of :func:`over_seeds` that are not ``a - b``, with their units' factor
+RESPONSES = {"slow_porosity": ("porosity of the slow step less the fast steps' mean", 100.0),
+             "slow_friction": ("friction of the slow step less the fast steps' mean", 1.0),
+             "fast_porosity_change": ("porosity of the second fast step less the first's",
+                                      100.0),
+             "fast_friction_change": ("friction of the second fast step less the first's",
+                                      1.0)}
 
 
 def main(argv=None) -> None:
@@ -117,18 +169,26 @@ def main(argv=None) -> None:
                                                       indent=1))
     v0 = shear_velocity(args.i0)
     print(f"I0 velocity {v0:.4g} m/s, slow step {args.ratio:g} of it; model Z {args.z:g}")
-    print("| case | steady friction I0, slow, I0 | a - b | porosity, start -> end |")
+    print("| case | steady friction I0, slow, I0 | a - b | porosity: start; each step |")
     print("|---|---|---|---|")
     for name, row in table.items():
         mus = ", ".join(f"{s['friction']:.4f} +- {s['stderr']:.4f}" for s in row["steady"])
         ab = row["a_minus_b"]
         abs_ = "-" if ab is None else f"{ab['value']:.4f} +- {ab['stderr']:.4f}"
-        p0, p1 = row["porosity"]
-        print(f"| {name} | {mus} | {abs_} | {100 * p0:.2f} -> {100 * p1:.2f} % |")
+        steps = ", ".join(f"{100 * p:.2f}" for p in row["step_porosity"])
+        print(f"| {name} | {mus} | {abs_} | {100 * row['porosity'][0]:.2f}; {steps} % |")
     print("\n| a - b over the seeds | mean +- stderr | samples |")
     print("|---|---|---|")
-    for case, row in summary.items():
-        print(f"| {case} | {row['mean']:.4f} +- {row['stderr']:.4f} | {row['samples']} |")
+    for case in ("dry", "ps", "ps_minus_dry"):
+        if case in summary:
+            row = summary[case]
+            print(f"| {case} | {row['mean']:.4f} +- {row['stderr']:.4f} | {row['samples']} |")
+    print("\n| over the seeds (porosity in points) | dry | pressure solution |")
+    print("|---|---|---|")
+    for key, (label, factor) in RESPONSES.items():
+        cells = [f"{factor * summary[k]['mean']:.4f} +- {factor * summary[k]['stderr']:.4f}"
+                 if k in summary else "-" for k in (f"dry_{key}", f"ps_{key}")]
+        print(f"| {label} | {cells[0]} | {cells[1]} |")
 
 
 if __name__ == "__main__":

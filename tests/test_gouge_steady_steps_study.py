@@ -6,6 +6,7 @@ import math
 import pytest
 
 from conftest import load_study
+from ipsdem.analysis.friction import Steady
 from ipsdem.model.config import parse_config
 
 
@@ -14,8 +15,10 @@ def study():
     return load_study("gouge_steady_steps")
 
 
-def _row(ab):
-    return {"steady": [], "porosity": [0.4, 0.4],
+def _row(ab, steps=(0.40, 0.40, 0.40), mus=(0.4, 0.4, 0.4)):
+    return {"steady": [{"velocity": 1.0, "friction": m, "stderr": 0.01, "samples": 10}
+                       for m in mus],
+            "porosity": [0.4, 0.4], "step_porosity": list(steps),
             "a_minus_b": None if ab is None else {"value": ab, "stderr": 0.01, "points": 3}}
 
 
@@ -49,3 +52,25 @@ def test_the_steps_continue_the_run_in_at_three_velocities(study):
     assert [p["until"]["shear_strain"] for p in cfg["phase"]] == [0.5, 1.0, 1.0]
     assert cfg["sample"] == {"source": "checkpoint", "path": "ps_runin.h5"}
     parse_config(runin)
+
+
+def test_step_porosity_is_the_mean_over_each_slides_second_half(study):
+    velocity = [1.0] * 4 + [0.3] * 6 + [1.0] * 4
+    porosity = [0.50, 0.50, 0.42, 0.44] + [0.1, 0.1, 0.1, 0.38, 0.39, 0.40] + [0, 0, 0.41, 0.43]
+    assert study.step_porosity(porosity, velocity) == pytest.approx([0.43, 0.39, 0.42])
+
+
+def test_the_slow_steps_offset_is_taken_against_both_fast_steps(study):
+    table = {"seed1/ps_steps": _row(0.0, (0.34, 0.31, 0.33), (0.47, 0.50, 0.49)),
+             "seed2/ps_steps": _row(0.0, (0.35, 0.33, 0.35), (0.48, 0.49, 0.48)),
+             "seed1/dry_steps": _row(0.0, (0.43, 0.43, 0.43))}
+    out = study.over_seeds(table)
+    assert out["ps_slow_porosity"]["each"] == pytest.approx([-0.025, -0.02])
+    assert out["ps_slow_porosity"]["stderr"] == pytest.approx(0.0025)
+    assert out["ps_slow_friction"]["each"] == pytest.approx([0.02, 0.01])
+    assert out["ps_fast_porosity_change"]["each"] == pytest.approx([-0.01, 0.0])
+    assert out["ps_fast_friction_change"]["each"] == pytest.approx([0.02, 0.0])
+    assert out["dry_slow_porosity"]["each"] == pytest.approx([0.0])
+    # the unweighted three-step slope is the slow step's offset over ln(0.3) (derived)
+    steady = [Steady(v, m, float("nan"), 10) for v, m in ((1.0, 0.47), (0.3, 0.50), (1.0, 0.49))]
+    assert study.a_minus_b(steady).value == pytest.approx(0.02 / math.log(0.3))
