@@ -35,7 +35,7 @@ import numpy as np
 import ipsdem
 from gouge_dry_friction import shear_velocity
 from gouge_rate_dependence import rate_config
-from ipsdem.analysis.friction import a_minus_b, segments, steady_friction
+from ipsdem.analysis.friction import a_minus_b, segments, steady_friction, tail
 from ipsdem.model.config import parse_config
 from ipsdem.runs.sweep import run_sweep
 
@@ -58,12 +58,8 @@ def step_porosity(porosity, velocity, fraction: float = 0.5) -> list[float]:
     """The mean porosity of each sliding step over the same last ``fraction`` of its
     samples as its steady friction (``steady_friction``)."""
     phi = np.asarray(porosity, dtype=float)
-    out = []
-    for seg in segments(velocity):
-        if seg.velocity != 0.0:
-            n = seg.stop - seg.start
-            out.append(float(phi[seg.stop - max(1, int(round(fraction * n))):seg.stop].mean()))
-    return out
+    return [float(phi[tail(seg, fraction)].mean()) for seg in segments(velocity)
+            if seg.velocity != 0.0]
 
 
 def steps_table(path: Path) -> dict:
@@ -102,10 +98,14 @@ def over_seeds(table: dict) -> dict:
     solution minus dry, paired by seed (the two share their sample, so the pairing takes
     the sample's own scatter out of the difference)."""
     by_case: dict[str, dict[str, float]] = {}
+    rows_by_case: dict[str, list[dict]] = {}
     for name, row in table.items():
         seed, case = name.split("/")
+        case = case.removesuffix("_steps")
         if row["a_minus_b"] is not None:
-            by_case.setdefault(case.removesuffix("_steps"), {})[seed] = row["a_minus_b"]["value"]
+            by_case.setdefault(case, {})[seed] = row["a_minus_b"]["value"]
+        if len(row.get("step_porosity", [])) == 3 and len(row["steady"]) == 3:
+            rows_by_case.setdefault(case, []).append(row)
     out = {case: _mean(list(v.values())) for case, v in sorted(by_case.items())}
     both = sorted(set(by_case.get("ps", {})) & set(by_case.get("dry", {})))
     if both:
@@ -113,12 +113,7 @@ def over_seeds(table: dict) -> dict:
         out["ps_minus_dry"]["seeds"] = both
     # the response of porosity and friction to the slow step (compaction shows as a
     # negative offset), and their change from the first fast step to the second
-    for case in ("dry", "ps"):
-        rows = [row for name, row in sorted(table.items())
-                if name.split("/")[1].removesuffix("_steps") == case
-                and len(row.get("step_porosity", [])) == 3 and len(row["steady"]) == 3]
-        if not rows:
-            continue
+    for case, rows in sorted(rows_by_case.items()):
         mus = [[st["friction"] for st in row["steady"]] for row in rows]
         phis = [row["step_porosity"] for row in rows]
         out[f"{case}_slow_porosity"] = _mean([slow_step_offset(p) for p in phis])

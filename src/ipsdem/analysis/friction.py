@@ -83,6 +83,12 @@ def segments(velocity, rtol: float = 1e-9) -> list[Segment]:
     return [Segment(int(a), int(b), float(v[a])) for a, b in zip(edges[:-1], edges[1:])]
 
 
+def tail(seg: Segment, fraction: float) -> slice:
+    """The samples of the last ``fraction`` of segment ``seg`` (at least one): the window a
+    steady state is averaged over, after the transient of the step."""
+    return slice(seg.stop - max(1, int(round(fraction * (seg.stop - seg.start)))), seg.stop)
+
+
 def batch_mean(x, batches: int = 5) -> tuple[float, float]:
     """Mean of ``x`` and its standard error from the means of ``batches`` consecutive blocks.
 
@@ -121,10 +127,9 @@ def steady_friction(friction, velocity, fraction: float = 0.5,
     for seg in segments(v):
         if seg.velocity == 0.0:
             continue
-        n = seg.stop - seg.start
-        tail = mu[seg.stop - max(1, int(round(fraction * n))):seg.stop]
-        mean, err = batch_mean(tail, batches)
-        out.append(Steady(seg.velocity, mean, err, int(tail.size)))
+        window = mu[tail(seg, fraction)]
+        mean, err = batch_mean(window, batches)
+        out.append(Steady(seg.velocity, mean, err, int(window.size)))
     return out
 
 
@@ -224,8 +229,7 @@ def holds(time, friction, velocity, fraction: float = 0.5) -> list[Heal]:
         before, hold, after = segs[k - 1], segs[k], segs[k + 1]
         if hold.velocity != 0.0 or before.velocity == 0.0 or after.velocity == 0.0:
             continue
-        n = before.stop - before.start
-        ref = float(np.mean(mu[before.stop - max(1, int(round(fraction * n))):before.stop]))
+        ref = float(np.mean(mu[tail(before, fraction)]))
         peak = float(np.max(mu[after.start:after.stop]))
         out.append(Heal(float(t[after.start] - t[hold.start]), peak, ref, peak - ref))
     return out
